@@ -1,0 +1,34 @@
+"""The `dualsweep` command: each stage's package registers its own subcommands here."""
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+# Each module has register(subparsers), adding subcommands whose handler is set with set_defaults(func=...).
+# A handler takes the parsed args and returns the exit code.
+COMMAND_MODULES = (
+)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser with every registered subcommand."""
+    parser = argparse.ArgumentParser(prog="dualsweep", description=__doc__.split(":")[0] + ".")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name in COMMAND_MODULES:
+        importlib.import_module(name).register(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the command line; returns the exit code."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return 2
+    try:
+        return int(args.func(args) or 0)
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130

@@ -1,0 +1,1 @@
+"""The PC side: serial link, decoding, measurement model, pose solving, tracking and outputs."""

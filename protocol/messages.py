@@ -1,0 +1,333 @@
+"""Protocol v1 messages: plain dataclasses and their payload layouts (docs/protocol.md).
+
+Every message carries the frame header's ``seq`` and ``device`` as keyword-only fields, so a
+decoded message says which board sent it and where it stands in that board's stream.
+"""
+from __future__ import annotations
+
+import struct
+from dataclasses import dataclass, field
+from enum import IntEnum, IntFlag
+
+PROTOCOL_VERSION = 1
+
+
+class MessageType(IntEnum):
+    """Wire type codes; host-to-board commands have the top bit set."""
+
+    DEVICE_INFO = 0x01
+    SWEEP = 0x02
+    STATUS = 0x03
+    PONG = 0x04
+    ACK = 0x05
+    NACK = 0x06
+    PING = 0x81
+    GET_INFO = 0x82
+    SET_STREAM = 0x83
+    RESET_COUNTERS = 0x84
+
+
+class Axis(IntEnum):
+    """Which rotor a sweep belongs to."""
+
+    AZIMUTH = 0
+    ELEVATION = 1
+
+
+class PulseFlags(IntFlag):
+    """Per-sensor flags of a Sweep."""
+
+    SEEN = 0x01         # rise (and normally fall) are valid
+    MULTIPLE = 0x02     # several pulses in the window; the best one was kept
+    OVERWRITTEN = 0x04  # a capture was overwritten before the handler read it
+    NO_FALL = 0x08      # the falling edge was not captured; fall is 0
+    SOFTWARE = 0x10     # timestamped by a GPIO interrupt, not by hardware capture
+
+
+class StreamMode(IntEnum):
+    """How the board sends Sweep messages (SetStream.sweeps)."""
+
+    OFF = 0
+    PER_SWEEP = 1       # each Sweep as soon as its window closes
+    PER_REVOLUTION = 2  # both axes' Sweeps together, after the elevation window
+
+
+class NackReason(IntEnum):
+    """Why a board refused a command."""
+
+    BAD_FRAME = 1       # CRC, COBS or header damaged; type and seq are unknown (0)
+    UNKNOWN_TYPE = 2
+    BAD_LENGTH = 3
+    BAD_VALUE = 4
+    UNSUPPORTED_VERSION = 5
+
+
+class Channel(IntEnum):
+    """Which input timestamps a sensor (DeviceInfo.channels)."""
+
+    CT32B0_CAP0 = 0
+    CT32B1_CAP0 = 1
+    CT16B0_CAP0 = 2
+    CT16B1_CAP0 = 3
+    GPIO = 0x10  # GPIO + n: software-timestamped edge interrupt on pin n
+
+
+class PayloadError(ValueError):
+    """A payload whose length or values do not fit its message type."""
+
+
+@dataclass(frozen=True, slots=True)
+class _Message:
+    seq: int = field(default=0, kw_only=True)
+    device: int = field(default=0, kw_only=True)
+
+
+@dataclass(frozen=True, slots=True)
+class SensorPulse:
+    """One sensor's pulse in a sweep: capture ticks relative to the sync's rising edge."""
+
+    rise: int = 0
+    fall: int = 0
+    flags: int = 0
+
+    @property
+    def seen(self) -> bool:
+        """True when the sensor saw the laser in this sweep."""
+        return bool(self.flags & PulseFlags.SEEN)
+
+
+NOT_SEEN = SensorPulse(0, 0, 0)
+
+_DEVICE_INFO = struct.Struct("<BBBBIIIIB")
+_SWEEP = struct.Struct("<BBBBIQI")
+_PULSE = struct.Struct("<IIB")
+_STATUS = struct.Struct("<IIIIIIQ")
+_U32 = struct.Struct("<I")
+_SET_STREAM = struct.Struct("<BH")
+_ACK = struct.Struct("<BH")
+_NACK = struct.Struct("<BHB")
+
+
+def _check_len(payload: bytes, expected: int, name: str) -> None:
+    if len(payload) != expected:
+        raise PayloadError(f"{name} payload is {len(payload)} bytes, expected {expected}")
+
+
+@dataclass(frozen=True, slots=True)
+class DeviceInfo(_Message):
+    """What a board is: firmware, timer clock, sensors and their capture channels, link rate."""
+
+    firmware_version: tuple[int, int, int]
+    timer_clock_hz: int
+    prescaler: int          # the PR register: ticks run at timer_clock_hz / (prescaler + 1)
+    rotor_rate_mhz: int     # nominal rotor rate in millihertz
+    uart_baud: int
+    channels: tuple[int, ...]  # one Channel code per sensor
+    protocol_version: int = PROTOCOL_VERSION
+    TYPE = MessageType.DEVICE_INFO
+
+    @property
+    def sensor_count(self) -> int:
+        """Number of sensors on the board."""
+        return len(self.channels)
+
+    @property
+    def tick_hz(self) -> float:
+        """Timer tick rate in Hz."""
+        return self.timer_clock_hz / (self.prescaler + 1)
+
+    def pack(self) -> bytes:
+        """Payload bytes."""
+        major, minor, patch = self.firmware_version
+        return _DEVICE_INFO.pack(major, minor, patch, self.protocol_version, self.timer_clock_hz,
+                                 self.prescaler, self.rotor_rate_mhz, self.uart_baud,
+                                 len(self.channels)) + bytes(self.channels)
+
+    @classmethod
+    def unpack(cls, payload: bytes, seq: int, device: int) -> DeviceInfo:
+        """Message from payload bytes."""
+        if len(payload) < _DEVICE_INFO.size:
+            raise PayloadError(f"DeviceInfo payload is {len(payload)} bytes, at least {_DEVICE_INFO.size} needed")
+        major, minor, patch, pver, clock, pr, rate, baud, n = _DEVICE_INFO.unpack_from(payload)
+        _check_len(payload, _DEVICE_INFO.size + n, "DeviceInfo")
+        return cls((major, minor, patch), clock, pr, rate, baud, tuple(payload[_DEVICE_INFO.size:]),
+                   protocol_version=pver, seq=seq, device=device)
+
+
+@dataclass(frozen=True, slots=True)
+class Sweep(_Message):
+    """One sweep of one axis as the board measured it, in raw timer ticks."""
+
+    axis: int
+    sweep_index: int
+    sync_tick: int          # capture tick of the sync's rising edge (extended to 64 bits)
+    period_ticks: int       # this axis' measured rotor period
+    pulses: tuple[SensorPulse, ...]
+    base_station: int = 0
+    flags: int = 0          # reserved, 0 in v1
+    TYPE = MessageType.SWEEP
+
+    def pack(self) -> bytes:
+        """Payload bytes."""
+        head = _SWEEP.pack(self.axis, self.base_station, len(self.pulses), self.flags,
+                           self.sweep_index, self.sync_tick, self.period_ticks)
+        return head + b"".join([_PULSE.pack(p.rise, p.fall, p.flags) for p in self.pulses])
+
+    @classmethod
+    def unpack(cls, payload: bytes, seq: int, device: int) -> Sweep:
+        """Message from payload bytes."""
+        if len(payload) < _SWEEP.size:
+            raise PayloadError(f"Sweep payload is {len(payload)} bytes, at least {_SWEEP.size} needed")
+        axis, base, n, flags, index, sync, period = _SWEEP.unpack_from(payload)
+        _check_len(payload, _SWEEP.size + n * _PULSE.size, "Sweep")
+        if axis > Axis.ELEVATION:
+            raise PayloadError(f"Sweep axis is {axis}, allowed 0 (azimuth) or 1 (elevation)")
+        pulses = tuple([SensorPulse(*p) for p in _PULSE.iter_unpack(payload[_SWEEP.size:])])
+        return cls(axis, index, sync, period, pulses, base, flags, seq=seq, device=device)
+
+
+@dataclass(frozen=True, slots=True)
+class Status(_Message):
+    """The board's health counters; every counter only grows until ResetCounters."""
+
+    edges_captured: int = 0
+    captures_overwritten: int = 0
+    syncs_decoded: int = 0
+    syncs_rejected: int = 0
+    uart_overruns: int = 0
+    timer_wraps: int = 0
+    uptime_ticks: int = 0
+    TYPE = MessageType.STATUS
+
+    def pack(self) -> bytes:
+        """Payload bytes."""
+        return _STATUS.pack(self.edges_captured, self.captures_overwritten, self.syncs_decoded,
+                            self.syncs_rejected, self.uart_overruns, self.timer_wraps, self.uptime_ticks)
+
+    @classmethod
+    def unpack(cls, payload: bytes, seq: int, device: int) -> Status:
+        """Message from payload bytes."""
+        _check_len(payload, _STATUS.size, "Status")
+        return cls(*_STATUS.unpack(payload), seq=seq, device=device)
+
+
+@dataclass(frozen=True, slots=True)
+class _Token(_Message):
+    token: int = 0
+
+    def pack(self) -> bytes:
+        """Payload bytes."""
+        return _U32.pack(self.token)
+
+    @classmethod
+    def unpack(cls, payload: bytes, seq: int, device: int):
+        """Message from payload bytes."""
+        _check_len(payload, _U32.size, cls.__name__)
+        return cls(_U32.unpack(payload)[0], seq=seq, device=device)
+
+
+@dataclass(frozen=True, slots=True)
+class Ping(_Token):
+    """Host asks the board to echo a token."""
+
+    TYPE = MessageType.PING
+
+
+@dataclass(frozen=True, slots=True)
+class Pong(_Token):
+    """Board echoes a Ping's token."""
+
+    TYPE = MessageType.PONG
+
+
+@dataclass(frozen=True, slots=True)
+class _Empty(_Message):
+    def pack(self) -> bytes:
+        """Payload bytes (none)."""
+        return b""
+
+    @classmethod
+    def unpack(cls, payload: bytes, seq: int, device: int):
+        """Message from payload bytes."""
+        _check_len(payload, 0, cls.__name__)
+        return cls(seq=seq, device=device)
+
+
+@dataclass(frozen=True, slots=True)
+class GetInfo(_Empty):
+    """Host asks for DeviceInfo."""
+
+    TYPE = MessageType.GET_INFO
+
+
+@dataclass(frozen=True, slots=True)
+class ResetCounters(_Empty):
+    """Host asks the board to zero its Status counters (uptime excepted)."""
+
+    TYPE = MessageType.RESET_COUNTERS
+
+
+@dataclass(frozen=True, slots=True)
+class SetStream(_Message):
+    """Host chooses what the board streams: Sweeps (a StreamMode) and Status every N ms (0 = off)."""
+
+    sweeps: int = StreamMode.PER_SWEEP
+    status_interval_ms: int = 1000
+    TYPE = MessageType.SET_STREAM
+
+    def pack(self) -> bytes:
+        """Payload bytes."""
+        return _SET_STREAM.pack(self.sweeps, self.status_interval_ms)
+
+    @classmethod
+    def unpack(cls, payload: bytes, seq: int, device: int) -> SetStream:
+        """Message from payload bytes."""
+        _check_len(payload, _SET_STREAM.size, "SetStream")
+        sweeps, interval = _SET_STREAM.unpack(payload)
+        if sweeps > StreamMode.PER_REVOLUTION:
+            raise PayloadError(f"SetStream sweeps is {sweeps}, allowed 0, 1 or 2")
+        return cls(sweeps, interval, seq=seq, device=device)
+
+
+@dataclass(frozen=True, slots=True)
+class Ack(_Message):
+    """Board accepted the command of this type and sequence number."""
+
+    command_type: int = 0
+    command_seq: int = 0
+    TYPE = MessageType.ACK
+
+    def pack(self) -> bytes:
+        """Payload bytes."""
+        return _ACK.pack(self.command_type, self.command_seq)
+
+    @classmethod
+    def unpack(cls, payload: bytes, seq: int, device: int) -> Ack:
+        """Message from payload bytes."""
+        _check_len(payload, _ACK.size, "Ack")
+        return cls(*_ACK.unpack(payload), seq=seq, device=device)
+
+
+@dataclass(frozen=True, slots=True)
+class Nack(_Message):
+    """Board refused the command of this type and sequence number, for a NackReason."""
+
+    command_type: int = 0
+    command_seq: int = 0
+    reason: int = NackReason.BAD_FRAME
+    TYPE = MessageType.NACK
+
+    def pack(self) -> bytes:
+        """Payload bytes."""
+        return _NACK.pack(self.command_type, self.command_seq, self.reason)
+
+    @classmethod
+    def unpack(cls, payload: bytes, seq: int, device: int) -> Nack:
+        """Message from payload bytes."""
+        _check_len(payload, _NACK.size, "Nack")
+        return cls(*_NACK.unpack(payload), seq=seq, device=device)
+
+
+MESSAGE_CLASSES = {cls.TYPE: cls for cls in
+                   (DeviceInfo, Sweep, Status, Pong, Ack, Nack, Ping, GetInfo, SetStream, ResetCounters)}
+Message = (DeviceInfo | Sweep | Status | Pong | Ack | Nack | Ping | GetInfo | SetStream | ResetCounters)
