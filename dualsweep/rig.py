@@ -1,0 +1,91 @@
+"""A rig: one TOML file whose sections belong to the stages that read them.
+
+Top level: `seed`; `[board]` goes to firmware_model, `[host]` to host, every other table to the
+emulator. Presets are per-package fragments (`<package>/presets/<name>.toml`) joined in that order.
+"""
+from __future__ import annotations
+
+import tomllib
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+FRAGMENT_PACKAGES = ("emulator", "firmware_model", "host")
+DEFAULT_SEED = 1
+
+
+class RigError(ValueError):
+    """A rig file or preset that cannot be used; the message names the key, value and what is allowed."""
+
+
+@dataclass(frozen=True)
+class Rig:
+    """A validated rig: each stage's own config, and the seed they all derive their randomness from."""
+
+    seed: int
+    world: Any   # emulator.config.WorldConfig
+    board: Any   # firmware_model.config.BoardConfig
+    host: Any    # host.config.HostConfig, or None when the host keeps its defaults
+    source: str  # where it came from, for messages
+
+
+def preset_names() -> list[str]:
+    """Names of the shipped presets (those the emulator has a fragment for)."""
+    folder = resources.files("emulator") / "presets"
+    return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".toml"))
+
+
+def preset_text(name: str, seed: int = DEFAULT_SEED) -> str:
+    """The complete, commented TOML of preset ``name``."""
+    if name not in preset_names():
+        raise RigError(f"unknown preset {name!r}; allowed: {', '.join(preset_names())}")
+    parts = [f"# dualsweep rig, preset {name!r}. Load it with --config FILE.\n"
+             f"seed = {seed}  # every random draw of the run derives from this\n"]
+    for package in FRAGMENT_PACKAGES:
+        fragment = resources.files(package) / "presets" / f"{name}.toml"
+        if fragment.is_file():
+            parts.append(fragment.read_text())
+    return "\n".join(parts)
+
+
+def load_rig(*, path: str | Path | None = None, preset: str | None = None, seed: int | None = None) -> Rig:
+    """Read and validate a rig from a TOML file or a preset; ``seed`` overrides the file's."""
+    if (path is None) == (preset is None):
+        raise RigError("give exactly one of a config file or a preset")
+    if path is not None:
+        source = str(path)
+        try:
+            text = Path(path).read_text()
+        except OSError as exc:
+            raise RigError(f"cannot read config {source}: {exc.strerror}") from None
+    else:
+        source, text = f"preset {preset!r}", preset_text(preset)
+    try:
+        table = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise RigError(f"{source}: not valid TOML: {exc}") from None
+    return rig_from_table(table, source, seed)
+
+
+def rig_from_table(table: dict, source: str = "rig", seed: int | None = None) -> Rig:
+    """Validate a parsed rig table, handing each section to its owner."""
+    from emulator.config import WorldConfig
+    from firmware_model.config import BoardConfig
+
+    table = dict(table)
+    file_seed = table.pop("seed", DEFAULT_SEED)
+    if not isinstance(file_seed, int) or isinstance(file_seed, bool) or not 0 <= file_seed < 2**63:
+        raise RigError(f"{source}: seed = {file_seed!r}: must be an integer in [0, 2^63)")
+    board_table = table.pop("board", {})
+    host_table = table.pop("host", None)
+    try:
+        world = WorldConfig.from_table(table)
+        board = BoardConfig.from_table(board_table)
+        host = None
+        if host_table is not None:
+            from host.config import HostConfig
+            host = HostConfig.from_table(host_table)
+    except ValueError as exc:  # each package's ConfigError is a ValueError
+        raise RigError(f"{source}: {exc}") from None
+    return Rig(file_seed if seed is None else seed, world, board, host, source)
