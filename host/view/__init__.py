@@ -1,0 +1,4 @@
+"""Live 3D view of the tracked objects in a browser, served by the host process (issue 7)."""
+from host.view.server import ViewPortInUseError, ViewServer, scene_for
+
+__all__ = ["ViewServer", "ViewPortInUseError", "scene_for"]
