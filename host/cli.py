@@ -1,0 +1,389 @@
+"""`dualsweep track` (a board on a serial port to poses) and `dualsweep replay` (a recording to poses)."""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import shutil
+import signal
+import sys
+import time
+import tomllib
+
+import numpy as np
+
+import protocol
+from protocol import Constellation, StreamMode
+
+from .config import TIMINGS, HostConfig
+from .link import Chunk, LinkEvent, SerialLink
+from .outputs import PoseWriter
+from .pipeline import HostPipeline
+from .recording import Recorder, RecordingReader, RecordKind
+
+NO_DATA_WARNING_S = 2.0
+
+
+def register(subparsers) -> None:
+    """Add the `track` and `replay` subcommands."""
+    track = subparsers.add_parser(
+        "track", help="track a board on a serial port or pyserial URL",
+        description="Connect to a board (a device path or a pyserial URL such as socket://host:port), "
+                    "print its DeviceInfo, show a live status line and stream poses to files. "
+                    "Ctrl-C stops cleanly: every file is flushed and closed.")
+    track.add_argument("--port", required=True, help="/dev/ttyUSB0, a pty path, socket://H:P, rfc2217://H:P, loop://")
+    track.add_argument("--baud", type=int, default=115200, help="line rate (default 115200)")
+    track.add_argument("--record", metavar="RAW", help="record the raw byte stream to this file (for replay)")
+    track.add_argument("--duration", type=float, metavar="S", help="stop after S seconds (default: until Ctrl-C)")
+    _common(track)
+    track.set_defaults(func=track_command)
+
+    replay = subparsers.add_parser(
+        "replay", help="turn a --record file into poses again, exactly as the live session did",
+        description="Feed a raw recording through the host pipeline. With the recording's own "
+                    "constellation and host settings (the default) the poses are identical to the live ones.")
+    replay.add_argument("file", help="a file written by `dualsweep track --record`")
+    _common(replay, replaying=True)
+    replay.set_defaults(func=replay_command)
+
+
+def _common(parser: argparse.ArgumentParser, replaying: bool = False) -> None:
+    default = "the recording's" if replaying else "paper-triangle"
+    parser.add_argument("--constellation", metavar="FILE_OR_BUILTIN",
+                        help=f"constellation TOML file or built-in name (default: {default})")
+    parser.add_argument("--config", metavar="FILE", help="rig TOML whose [host] table sets the host options")
+    parser.add_argument("--timing", choices=TIMINGS, help="pulse timing (default: centre)")
+    parser.add_argument("--out", metavar="JSONL", help="write poses as JSON lines")
+    parser.add_argument("--csv", metavar="CSV", help="write poses as CSV")
+
+
+class _StopFlag:
+    """SIGINT/SIGTERM set a flag instead of raising, so no write is cut in half."""
+
+    def __init__(self) -> None:
+        self.signal: int | None = None
+        self._previous = {}
+
+    def __enter__(self) -> _StopFlag:
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            self._previous[sig] = signal.signal(sig, self._handle)
+        return self
+
+    def _handle(self, signum, frame) -> None:
+        self.signal = signum
+
+    def __exit__(self, *exc) -> None:
+        for sig, handler in self._previous.items():
+            signal.signal(sig, handler)
+
+    def __bool__(self) -> bool:
+        return self.signal is not None
+
+
+class _Console:
+    """Messages and the live status line on stderr: rewritten in place on a TTY, periodic lines otherwise."""
+
+    def __init__(self, stream=sys.stderr) -> None:
+        self.stream = stream
+        self.tty = stream.isatty()
+        self.interval_s = 0.25 if self.tty else 5.0
+        self._next = time.monotonic() + self.interval_s
+        self._shown = False
+
+    def say(self, text: str) -> None:
+        """A message on its own line."""
+        self._clear()
+        print(text, file=self.stream, flush=True)
+
+    def status(self, text: str, force: bool = False) -> None:
+        """The status line, at most every interval_s."""
+        now = time.monotonic()
+        if not force and now < self._next:
+            return
+        self._next = now + self.interval_s
+        if self.tty:  # cut to the terminal's width: a wrapped line cannot be rewritten in place
+            self.stream.write("\r\x1b[K" + text[:shutil.get_terminal_size().columns - 1])
+            self._shown = True
+        else:
+            self.stream.write(text + "\n")
+        self.stream.flush()
+
+    def _clear(self) -> None:
+        if self._shown:
+            self.stream.write("\r\x1b[K")
+            self._shown = False
+
+    def done(self) -> None:
+        """Leave the status line behind."""
+        self._clear()
+
+
+def _fail(message: str) -> int:
+    print(f"dualsweep: error: {message}", file=sys.stderr)
+    return 2
+
+
+def _host_config(args, recorded: dict | None = None) -> HostConfig:
+    table = dict(recorded or {})
+    if args.config:
+        try:
+            with open(args.config, "rb") as f:
+                table = tomllib.load(f).get("host", {})
+        except OSError as exc:
+            raise ValueError(f"cannot read {args.config}: {exc.strerror}") from None
+        except tomllib.TOMLDecodeError as exc:
+            raise ValueError(f"{args.config}: not valid TOML: {exc}") from None
+    if args.timing:
+        table["timing"] = args.timing
+    return HostConfig.from_table(table)
+
+
+def constellation_table(c: Constellation) -> dict:
+    """A constellation as JSON-ready data, exact to the last bit (floats round-trip through JSON)."""
+    return {"name": c.name, "positions": c.positions.tolist(), "normals": c.normals.tolist()}
+
+
+def constellation_from_table(table: dict) -> Constellation:
+    """The inverse of constellation_table (no re-normalising, so replay sees the very same numbers)."""
+    return Constellation(table["name"], np.array(table["positions"], float), np.array(table["normals"], float))
+
+
+class _Session:
+    """Routes link items (live or recorded) through the pipeline into the files, the same way both times."""
+
+    def __init__(self, pipeline: HostPipeline, writer: PoseWriter, console: _Console,
+                 recorder: Recorder | None = None, link: SerialLink | None = None) -> None:
+        self.pipeline = pipeline
+        self.writer = writer
+        self.console = console
+        self.recorder = recorder
+        self.link = link
+        self.command_seq = 0
+        self.last_rx_mono = time.monotonic()
+        self.warned_no_data = False
+        self.warned_baud = False
+        self.fatal = ""
+
+    def data(self, data: bytes, time_ns: int) -> None:
+        """Bytes that arrived at time_ns."""
+        if self.recorder is not None:
+            self.recorder.rx(data, time_ns)
+        self.writer.write(self.pipeline.feed(data, time_ns / 1e9))
+        self.report_events()
+        if self.link is not None:
+            for command in self.pipeline.pending_commands():
+                self.send(command)
+        stats = self.pipeline.stats
+        if not self.warned_baud and stats.frames_bad >= 20 and stats.frames_ok == 0:
+            self.warned_baud = True
+            self.console.say(f"warning: {stats.frames_bad} damaged frames and no good one: is the baud "
+                             f"rate right and is this a dualsweep board?")
+
+    def link_event(self, event: str, detail: str, time_ns: int) -> None:
+        """A link event, live or recorded."""
+        if self.recorder is not None:
+            self.recorder.event(event, detail, time_ns)
+        if event == "disconnected":
+            self.pipeline.link_reset(time_ns / 1e9)
+        if self.link is None:
+            return
+        if event == "connected":
+            self.console.say(f"connected: {detail}")
+            self.last_rx_mono = time.monotonic()
+            self.warned_no_data = False
+            self.send(protocol.GetInfo())
+            self.send(protocol.SetStream(StreamMode.PER_SWEEP, 1000))
+        elif event == "disconnected":
+            self.console.say(f"disconnected: {detail}; waiting for the device to come back")
+        elif event == "open_failed":
+            self.console.say(detail)
+        elif event == "fatal":
+            self.console.say(f"error: {detail}")
+            self.fatal = detail
+
+    def handle(self, item: Chunk | LinkEvent) -> None:
+        """One item from the live link."""
+        if isinstance(item, Chunk):
+            self.last_rx_mono = time.monotonic()
+            self.data(item.data, item.time_ns)
+        else:
+            self.link_event(item.event, item.detail, item.time_ns)
+
+    def send(self, message) -> None:
+        """Send a command to the board (and record it)."""
+        self.command_seq = (self.command_seq + 1) & 0xFFFF
+        data = protocol.encode(dataclasses.replace(message, seq=self.command_seq))
+        sent_ns = self.link.write(data)
+        if sent_ns is not None and self.recorder is not None:
+            self.recorder.tx(data, sent_ns)
+
+    def report_events(self) -> None:
+        """Print what the pipeline has to say."""
+        for event in self.pipeline.take_events():
+            prefix = "" if event.level == "info" else f"{event.level}: "
+            self.console.say(prefix + event.message)
+
+    def check_silence(self, port: str, baud: int) -> None:
+        """Say once when a connected board has sent nothing for a while."""
+        if (self.link.stats.connected and not self.warned_no_data
+                and time.monotonic() - self.last_rx_mono > NO_DATA_WARNING_S):
+            self.warned_no_data = True
+            self.console.say(f"warning: no data from {port} for {NO_DATA_WARNING_S:g} s: is the board powered, "
+                             f"streaming, and at {baud} baud? (GetInfo and SetStream were sent)")
+
+
+def _status_line(pipeline: HostPipeline, link: SerialLink | None, elapsed_s: float) -> str:
+    """One line of everything that matters, short enough for an 80-column terminal."""
+    s = pipeline.stats
+    parts = [f"{elapsed_s:.1f}s"]
+    if link is not None:
+        ls = link.stats
+        health = f"link {'up' if ls.connected else 'DOWN'} {ls.bytes_rx / 1e3:.0f}kB"
+        if ls.disconnects:
+            health += f" {ls.disconnects} drop {ls.reconnects} reconn"
+        if ls.dropped_bytes:
+            health += f" {ls.dropped_bytes}B lost"
+        parts.append(health)
+    parts.append(f"{s.frames_ok} ok {s.frames_bad} bad {s.sequence_gaps} gap")
+    parts.append(f"{s.poses} poses {s.pose_rate_hz:.1f} Hz")
+    if s.poses:
+        parts.append(f"res {s.last_residual * 1e6:.1f} µrad")
+    return " | ".join(parts)
+
+
+def _summary(pipeline: HostPipeline, link: SerialLink | None, writer: PoseWriter, elapsed_s: float,
+             files: list[str]) -> str:
+    s = pipeline.stats
+    lines = [f"summary: {elapsed_s:.1f} s, {s.bytes} bytes, {s.frames_ok} frames ok, {s.frames_bad} bad"
+             + (f" ({', '.join(f'{k} {v}' for k, v in sorted(s.decode_errors.items()))})" if s.decode_errors else ""),
+             f"  sequence gaps {s.sequence_gaps} ({s.frames_missing} frames missing); sweeps {s.sweeps}, used "
+             f"{s.sweeps_used}, dropped {s.sweeps_dropped} (sensor-count mismatch {s.sensor_count_mismatches}, "
+             f"unknown device frames {s.unknown_devices}); solver errors {s.solver_errors}",
+             f"  poses {s.poses} written {writer.count}"
+             + (f", last residual {s.last_residual * 1e6:.1f} µrad" if s.poses else "")]
+    if link is not None:
+        ls = link.stats
+        lines.append(f"  link: {ls.connects} connect(s), {ls.disconnects} disconnect(s), {ls.bytes_rx} B rx, "
+                     f"{ls.bytes_tx} B tx, {ls.dropped_bytes} B dropped by overload")
+    for device, status in sorted(s.status.items()):
+        lines.append(f"  device {device} status: edges {status.edges_captured}, overwritten "
+                     f"{status.captures_overwritten}, syncs {status.syncs_decoded} ok {status.syncs_rejected} "
+                     f"rejected, UART overruns {status.uart_overruns}")
+    if files:
+        lines.append("  files: " + ", ".join(files))
+    return "\n".join(lines)
+
+
+def _load_constellation(name: str) -> Constellation:
+    return Constellation.load(name)
+
+
+def track_command(args) -> int:
+    """Handler of `dualsweep track`."""
+    try:
+        constellation = _load_constellation(args.constellation or "paper-triangle")
+        config = _host_config(args)
+        if args.baud <= 0:
+            raise ValueError(f"--baud {args.baud}: must be a positive integer")
+        if args.duration is not None and not args.duration > 0:
+            raise ValueError(f"--duration {args.duration}: must be a positive number of seconds")
+    except ValueError as exc:
+        return _fail(str(exc))
+    console = _Console()
+    files = [f for f in (args.out, args.csv, args.record) if f]
+    try:
+        writer = PoseWriter(args.out, args.csv)
+    except OSError as exc:
+        return _fail(f"cannot write {exc.filename}: {exc.strerror}")
+    with _StopFlag() as stop, writer:
+        link = SerialLink(args.port, args.baud)
+        recorder = None
+        try:
+            if args.record:
+                recorder = Recorder(args.record, {
+                    "format": "dualsweep raw link recording", "port": args.port, "baud": args.baud,
+                    "started_ns": link.now_ns(), "constellation": constellation_table(constellation),
+                    "host": config.to_table()})
+        except OSError as exc:
+            return _fail(f"cannot write {exc.filename}: {exc.strerror}")
+        pipeline = HostPipeline(constellation, config)
+        session = _Session(pipeline, writer, console, recorder, link)
+        console.say(f"tracking {args.port} at {args.baud} baud with constellation {constellation.name!r} "
+                    f"({constellation.size} sensors); Ctrl-C to stop")
+        start = time.monotonic()
+        try:
+            link.start()
+            while not stop and not session.fatal:
+                if args.duration is not None and time.monotonic() - start >= args.duration:
+                    break
+                item = link.get(timeout=0.1)
+                if item is not None:
+                    session.handle(item)
+                elif recorder is not None:
+                    recorder.flush()  # a quiet line: nothing recorded waits in a buffer
+                session.check_silence(args.port, args.baud)
+                console.status(_status_line(pipeline, link, time.monotonic() - start))
+        finally:
+            link.close()
+            session.link = None  # no more commands: only process and record what already arrived
+            for item in link.drain():
+                session.handle(item)
+            if recorder is not None:
+                recorder.close()
+            writer.close()
+            console.done()
+            print(_summary(pipeline, link, writer, time.monotonic() - start, files), file=sys.stderr)
+    return 2 if session.fatal else 0
+
+
+def replay_command(args) -> int:
+    """Handler of `dualsweep replay`."""
+    try:
+        reader = RecordingReader(args.file)
+    except OSError as exc:
+        return _fail(f"cannot read {args.file}: {exc.strerror}")
+    except ValueError as exc:
+        return _fail(str(exc))
+    with reader:
+        meta = reader.metadata
+        try:
+            if args.constellation:
+                constellation = _load_constellation(args.constellation)
+            elif "constellation" in meta:
+                constellation = constellation_from_table(meta["constellation"])
+            else:
+                constellation = _load_constellation("paper-triangle")
+            config = _host_config(args, meta.get("host"))
+        except (ValueError, KeyError, TypeError) as exc:
+            return _fail(f"{args.file}: {exc}")
+        console = _Console()
+        files = [f for f in (args.out, args.csv) if f]
+        try:
+            writer = PoseWriter(args.out, args.csv)
+        except OSError as exc:
+            return _fail(f"cannot write {exc.filename}: {exc.strerror}")
+        pipeline = HostPipeline(constellation, config)
+        session = _Session(pipeline, writer, console)
+        first_ns = last_ns = None
+        with _StopFlag() as stop, writer:
+            for record in reader:
+                if stop:
+                    console.say("interrupted: the poses so far are written")
+                    break
+                if first_ns is None:
+                    first_ns = record.time_ns
+                last_ns = record.time_ns
+                if record.kind == RecordKind.RX:
+                    session.data(record.data, record.time_ns)
+                elif record.kind == RecordKind.EVENT:
+                    event = record.event
+                    session.link_event(event.get("event", ""), event.get("detail", ""), record.time_ns)
+                    if event.get("event") in ("disconnected", "connected"):
+                        console.say(f"{record.time_ns / 1e9 - (first_ns / 1e9):.3f} s: "
+                                    f"{event['event']} {event.get('detail', '')}")
+        if reader.truncated or reader.damaged:
+            console.say(f"warning: {args.file} ends in a cut-off record"
+                        if reader.truncated else f"warning: {args.file} is damaged ({reader.damaged}); "
+                                                 f"replayed up to there")
+        span_s = (last_ns - first_ns) / 1e9 if first_ns is not None else 0.0
+        print(_summary(pipeline, None, writer, span_s, files), file=sys.stderr)
+    return 0

@@ -1,0 +1,39 @@
+"""The host's settings: the rig's optional ``[host]`` table, validated."""
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, fields
+
+TIMINGS = ("centre", "rising")
+
+
+@dataclass(frozen=True)
+class HostConfig:
+    """How the host turns sweeps into poses; every field has the default a real board needs."""
+
+    timing: str = "centre"        # "centre": mean of rising and falling capture; "rising": the paper's
+    filter: bool = True           # track with the Kalman filter; False: independent per-revolution solves
+    gate_sigma: float = 5.0       # filter outlier gate: reject sweeps whose innovation exceeds this (sigma)
+    info_timeout_s: float = 2.0   # arrival time to wait for DeviceInfo before assuming 72 MHz, PR = 0
+
+    def __post_init__(self) -> None:
+        if self.timing not in TIMINGS:
+            raise ValueError(f"host.timing = {self.timing!r}: allowed {', '.join(map(repr, TIMINGS))}")
+        if not isinstance(self.filter, bool):
+            raise ValueError(f"host.filter = {self.filter!r}: allowed true or false")
+        for name, low in (("gate_sigma", 1.0), ("info_timeout_s", 0.0)):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not low <= value < 1e9:
+                raise ValueError(f"host.{name} = {value!r}: allowed a number >= {low:g}")
+
+    @classmethod
+    def from_table(cls, table: dict) -> HostConfig:
+        """Config from the rig's parsed ``[host]`` table; unknown keys and bad values raise ValueError."""
+        allowed = [f.name for f in fields(cls)]
+        unknown = sorted(set(table) - set(allowed))
+        if unknown:
+            raise ValueError(f"host: unknown key(s) {unknown}; allowed: {', '.join(allowed)}")
+        return cls(**table)
+
+    def to_table(self) -> dict:
+        """The config as a ``[host]`` table (``from_table`` reads it back)."""
+        return asdict(self)

@@ -1,0 +1,388 @@
+"""Bytes to poses, sans-I/O: decoder → per-device DeviceInfo and Sweep handling → angles → tracker.
+
+The pipeline is a pure function of the bytes it is fed and their arrival times: it reads no clock,
+owns no thread or port, and draws no random numbers, so feeding a recording's chunks again gives
+the same poses bit for bit. Board time (capture ticks over the board's tick rate) is what the
+tracker runs on; arrival time only decides when to give up waiting for DeviceInfo and is carried
+into the outputs for latency.
+"""
+from __future__ import annotations
+
+import collections
+import math
+import dataclasses
+from dataclasses import dataclass, field
+
+import numpy as np
+
+import protocol
+from protocol import Constellation, DecodeError, DeviceInfo, Nack, Status, Sweep
+
+from .config import HostConfig
+from .filter import PoseEstimate, PoseTracker, TrackFlags
+from .measurement import Calibration, sweep_angles, sweep_times
+from .solvers import solve_pose
+
+DEFAULT_TIMER_CLOCK_HZ = 72_000_000  # the LPC1313 at 72 MHz with PR = 0: assumed only with a warning
+INFO_RETRY_S = 0.5                   # ask again for DeviceInfo this often (arrival time) until answered
+MAX_HELD_SWEEPS = 1024               # sweeps kept per device while waiting for DeviceInfo
+POSE_RATE_WINDOW_S = 2.0
+
+
+@dataclass(frozen=True, slots=True)
+class PoseOutput:
+    """One pose of one tracked object, as the outputs write it."""
+
+    object_id: int      # the board's device id
+    time_s: float       # board time the pose is for (the tracker's: that sweep's last sensor crossing), s
+    arrival_s: float    # when the bytes completing that sweep reached the host
+    seq: int            # the Sweep frame's sequence number
+    sweep_index: int
+    axis: int           # the axis of that sweep (protocol.Axis)
+    estimate: PoseEstimate
+
+
+@dataclass(frozen=True, slots=True)
+class HostEvent:
+    """Something the user should hear about: a new board, a mismatch, the first of a kind of error."""
+
+    arrival_s: float
+    level: str          # "info", "warning" or "error"
+    code: str           # stable machine-readable name, e.g. "sensor_count_mismatch"
+    device: int | None
+    message: str
+
+
+@dataclass
+class PipelineStats:
+    """Counters of everything the pipeline saw; ``decode_errors`` is keyed by protocol.ErrorCause value."""
+
+    bytes: int = 0
+    frames_ok: int = 0
+    decode_errors: dict[str, int] = field(default_factory=dict)
+    sequence_gaps: int = 0           # places where the sequence number jumped
+    frames_missing: int = 0          # frames those jumps skipped (damaged or never sent)
+    sweeps: int = 0                  # Sweep messages decoded
+    sweeps_used: int = 0             # ... of them given to a tracker
+    sweeps_held: int = 0             # waiting for DeviceInfo right now
+    sweeps_dropped: int = 0          # unusable: mismatch, unknown device, bad period, waiting overflow
+    poses: int = 0
+    sensor_count_mismatches: int = 0  # sweeps dropped because their sensor count differs from the constellation
+    unknown_devices: int = 0         # frames from a device id with no constellation
+    nacks: int = 0
+    board_resets: int = 0            # board time went backwards: the tracker was restarted
+    solver_errors: int = 0
+    link_resets: int = 0             # disconnects: the decoder's half frame was dropped
+    status: dict[int, Status] = field(default_factory=dict)  # last Status per device
+    last_residual: float = math.nan
+    pose_rate_hz: float = 0.0        # poses per second of arrival time, over the last 2 s
+
+    @property
+    def frames_bad(self) -> int:
+        """Frames dropped by the decoder, all causes."""
+        return sum(self.decode_errors.values())
+
+
+class _Device:
+    """What the pipeline knows about one board."""
+
+    def __init__(self, device: int, constellation: Constellation | None, arrival_s: float):
+        self.id = device
+        self.constellation = constellation
+        self.first_arrival_s = arrival_s
+        self.info: DeviceInfo | None = None
+        self.assumed_clock = False          # no DeviceInfo came: running on the default tick rate
+        self.info_requested_s: float | None = None
+        self.held: collections.deque[tuple[Sweep, float]] = collections.deque()
+        self.tracker = None
+        self.last_seq: int | None = None
+        self.last_sync_tick: int | None = None
+        self.mismatch_reported = False
+
+    @property
+    def ready(self) -> bool:
+        return self.info is not None or self.assumed_clock
+
+    @property
+    def tick_hz(self) -> float:
+        return self.info.tick_hz if self.info is not None else float(DEFAULT_TIMER_CLOCK_HZ)
+
+
+class HostPipeline:
+    """Turns a board's byte stream into poses: ``feed(bytes, arrival_s) -> list[PoseOutput]``.
+
+    ``constellations`` is one Constellation for every device id, or a dict from device id to its
+    constellation (frames of other ids are counted and ignored); ``calibration`` is the base
+    station's host.measurement.Calibration (None: ideal).
+    """
+
+    def __init__(self, constellations: Constellation | dict[int, Constellation],
+                 config: HostConfig | None = None, calibration: Calibration | None = None):
+        self.config = config or HostConfig()
+        self.calibration = calibration
+        self._constellations = constellations
+        self._decoder = protocol.Decoder()
+        self.devices: dict[int, _Device] = {}
+        self.stats = PipelineStats()
+        self._events: list[HostEvent] = []
+        self._commands: list[protocol.Message] = []
+        self._reported: set[tuple] = set()
+        self._recent_poses: collections.deque[float] = collections.deque()
+        self._now = 0.0
+
+    # -- public ------------------------------------------------------------------------------------
+    def feed(self, data: bytes, arrival_s: float) -> list[PoseOutput]:
+        """Decode ``data`` (which arrived at ``arrival_s``) and return the poses it completed, in order."""
+        self._now = arrival_s
+        self.stats.bytes += len(data)
+        out: list[PoseOutput] = []
+        for item in self._decoder.feed(data):
+            if isinstance(item, DecodeError):
+                self._decode_error(item)
+            else:
+                self.stats.frames_ok += 1
+                self._message(item, out)
+        self._check_info_timeouts(out)
+        self._update_rate(out)
+        return out
+
+    def link_reset(self, arrival_s: float) -> None:
+        """The link reconnected: forget the half frame in the decoder (the stream resumes elsewhere)."""
+        self._now = arrival_s
+        self._decoder = protocol.Decoder()
+        self.stats.link_resets += 1
+
+    def pending_commands(self) -> list[protocol.Message]:
+        """Commands the pipeline wants sent to the board (GetInfo for boards that sent none); clears them."""
+        commands, self._commands = self._commands, []
+        return commands
+
+    def take_events(self) -> list[HostEvent]:
+        """Events since the last call, oldest first; clears them."""
+        events, self._events = self._events, []
+        return events
+
+    # -- internals ---------------------------------------------------------------------------------
+    def _new_tracker(self, constellation: Constellation):
+        if not self.config.filter:
+            return RevolutionSolver(constellation, calibration=self.calibration)
+        return PoseTracker(constellation, calibration=self.calibration, gate=self.config.gate_sigma)
+
+    def _event(self, level: str, code: str, device: int | None, message: str, once_key=None) -> None:
+        if once_key is not None:
+            if once_key in self._reported:
+                return
+            self._reported.add(once_key)
+        self._events.append(HostEvent(self._now, level, code, device, message))
+
+    def _decode_error(self, error: DecodeError) -> None:
+        cause = error.cause.value
+        self.stats.decode_errors[cause] = self.stats.decode_errors.get(cause, 0) + 1
+        self._event("warning", "decode_error", None,
+                    f"dropped a damaged frame ({cause}: {error.detail}); further ones are only counted",
+                    once_key=("decode", cause))
+
+    def _constellation_for(self, device: int) -> Constellation | None:
+        if isinstance(self._constellations, Constellation):
+            return self._constellations
+        return self._constellations.get(device)
+
+    def _device(self, device: int) -> _Device:
+        dev = self.devices.get(device)
+        if dev is None:
+            dev = self.devices[device] = _Device(device, self._constellation_for(device), self._now)
+            if dev.constellation is None:
+                configured = sorted(self._constellations) if isinstance(self._constellations, dict) else []
+                self._event("error", "unknown_device", device,
+                            f"device {device} has no constellation (configured: {configured}); "
+                            f"its frames are ignored")
+        return dev
+
+    def _check_sequence(self, dev: _Device, seq: int) -> None:
+        if dev.last_seq is not None:
+            gap = protocol.seq_gap(dev.last_seq, seq)
+            if gap:
+                self.stats.sequence_gaps += 1
+                lost = gap < 0x8000  # a larger jump is a repeat or a restart, not that many lost frames
+                if lost:
+                    self.stats.frames_missing += gap
+                self._event("warning", "sequence_gap", dev.id,
+                            f"device {dev.id}: sequence number jumped from {dev.last_seq} to {seq} "
+                            f"({f'{gap} frame(s) lost' if lost else 'a repeat or a board restart'}); "
+                            f"further gaps are only counted", once_key=("gap", dev.id))
+        dev.last_seq = seq
+
+    def _message(self, msg, out: list[PoseOutput]) -> None:
+        if protocol.is_command(msg):
+            return  # our own commands echoed back (loop://, a half-duplex adapter): not the board's
+        dev = self._device(msg.device)
+        self._check_sequence(dev, msg.seq)
+        if dev.constellation is None:
+            self.stats.unknown_devices += 1
+            if isinstance(msg, Sweep):
+                self.stats.sweeps += 1
+                self.stats.sweeps_dropped += 1
+            return
+        if isinstance(msg, Sweep):
+            self.stats.sweeps += 1
+            if dev.ready:
+                self._sweep(dev, msg, self._now, out)
+            else:
+                self._hold(dev, msg)
+        elif isinstance(msg, DeviceInfo):
+            self._device_info(dev, msg, out)
+        elif isinstance(msg, Status):
+            self.stats.status[dev.id] = msg
+        elif isinstance(msg, Nack):
+            self.stats.nacks += 1
+            self._event("warning", "nack", dev.id,
+                        f"device {dev.id} refused command type 0x{msg.command_type:02x} seq "
+                        f"{msg.command_seq}: {_nack_reason(msg.reason)}")
+
+    def _hold(self, dev: _Device, sweep: Sweep) -> None:
+        if dev.info_requested_s is None or self._now - dev.info_requested_s >= INFO_RETRY_S:
+            dev.info_requested_s = self._now
+            self._commands.append(protocol.GetInfo(device=dev.id))
+        if len(dev.held) >= MAX_HELD_SWEEPS:
+            dev.held.popleft()
+            self.stats.sweeps_dropped += 1
+        else:
+            self.stats.sweeps_held += 1
+        dev.held.append((sweep, self._now))
+
+    def _release(self, dev: _Device, out: list[PoseOutput]) -> None:
+        held, dev.held = dev.held, collections.deque()
+        self.stats.sweeps_held -= len(held)
+        for sweep, arrival_s in held:
+            self._sweep(dev, sweep, arrival_s, out)
+
+    def _check_info_timeouts(self, out: list[PoseOutput]) -> None:
+        for dev in self.devices.values():
+            if dev.held and not dev.ready and self._now - dev.first_arrival_s >= self.config.info_timeout_s:
+                dev.assumed_clock = True
+                self._event("warning", "no_device_info", dev.id,
+                            f"device {dev.id} sent no DeviceInfo within {self.config.info_timeout_s:g} s; "
+                            f"assuming a {DEFAULT_TIMER_CLOCK_HZ / 1e6:g} MHz timer with PR = 0. Angles do "
+                            f"not depend on it; board times and velocities do")
+                self._release(dev, out)
+
+    def _device_info(self, dev: _Device, info: DeviceInfo, out: list[PoseOutput]) -> None:
+        previous, dev.info = dev.info, info
+        # a repeated DeviceInfo differs only in its seq; anything else means the board changed
+        changed = previous is not None and previous != dataclasses.replace(info, seq=previous.seq)
+        if dev.assumed_clock and info.tick_hz != DEFAULT_TIMER_CLOCK_HZ or changed:
+            self._restart(dev, "its DeviceInfo changed" if changed else
+                          f"its real tick rate {info.tick_hz:g} Hz replaces the assumed one")
+        dev.assumed_clock = False
+        if previous is None or changed:
+            major, minor, patch = info.firmware_version
+            self._event("info", "device_info", dev.id,
+                        f"device {dev.id}: firmware {major}.{minor}.{patch}, protocol v{info.protocol_version}, "
+                        f"{info.sensor_count} sensors, timer {info.timer_clock_hz / 1e6:g} MHz / "
+                        f"(PR {info.prescaler} + 1), rotor {info.rotor_rate_mhz / 1000:g} Hz, "
+                        f"UART {info.uart_baud} baud")
+        if info.sensor_count != dev.constellation.size:
+            self._event("error", "sensor_count_mismatch", dev.id,
+                        f"device {dev.id} has {info.sensor_count} sensors but constellation "
+                        f"{dev.constellation.name!r} has {dev.constellation.size}: its sweeps are dropped; "
+                        f"give a constellation with {info.sensor_count} sensors (--constellation)",
+                        once_key=("mismatch", dev.id, info.sensor_count))
+            dev.mismatch_reported = True
+        self._release(dev, out)
+
+    def _restart(self, dev: _Device, why: str) -> None:
+        dev.tracker = None
+        dev.last_sync_tick = None
+        self.stats.board_resets += 1
+        self._event("warning", "tracker_restart", dev.id, f"device {dev.id}: tracker restarted because {why}")
+
+    def _sweep(self, dev: _Device, sweep: Sweep, arrival_s: float, out: list[PoseOutput]) -> None:
+        constellation = dev.constellation
+        if len(sweep.pulses) != constellation.size:
+            self.stats.sensor_count_mismatches += 1
+            self.stats.sweeps_dropped += 1
+            if not dev.mismatch_reported:
+                dev.mismatch_reported = True
+                self._event("error", "sensor_count_mismatch", dev.id,
+                            f"device {dev.id} sends sweeps of {len(sweep.pulses)} sensors but constellation "
+                            f"{constellation.name!r} has {constellation.size}: its sweeps are dropped; give a "
+                            f"constellation with {len(sweep.pulses)} sensors (--constellation)")
+            return
+        if sweep.base_station != 0 or sweep.period_ticks <= 0:
+            self.stats.sweeps_dropped += 1
+            reason = (f"base station {sweep.base_station} (this host tracks base station 0 only)"
+                      if sweep.base_station else f"a rotor period of {sweep.period_ticks} ticks")
+            self._event("warning", "sweep_dropped", dev.id, f"device {dev.id}: dropped sweeps with {reason}",
+                        once_key=("sweep", dev.id, sweep.base_station != 0))
+            return
+        if dev.last_sync_tick is not None and sweep.sync_tick < dev.last_sync_tick:
+            self._restart(dev, f"board time went back from tick {dev.last_sync_tick} to {sweep.sync_tick} "
+                               f"(a board reset?)")
+        dev.last_sync_tick = sweep.sync_tick
+        if dev.tracker is None:
+            dev.tracker = self._new_tracker(constellation)
+        tick_hz = dev.tick_hz
+        try:
+            timing = self.config.timing
+            angles = sweep_angles(sweep, timing=timing)
+            times = sweep_times(sweep, tick_hz, timing=timing)
+            estimate = dev.tracker.update(sweep.axis, angles, sweep.sync_tick / tick_hz, times_s=times)
+        except (ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
+            self.stats.solver_errors += 1
+            self._event("warning", "solver_error", dev.id,
+                        f"device {dev.id}: sweep {sweep.sweep_index} could not be used: {exc}; further "
+                        f"ones are only counted", once_key=("solver", dev.id))
+            return
+        self.stats.sweeps_used += 1
+        if estimate is not None:
+            out.append(PoseOutput(dev.id, estimate.time_s, arrival_s, sweep.seq, sweep.sweep_index,
+                                  sweep.axis, estimate))
+            self.stats.poses += 1
+            self.stats.last_residual = float(estimate.rms_residual)
+
+    def _update_rate(self, out: list[PoseOutput]) -> None:
+        recent = self._recent_poses
+        recent.extend(o.arrival_s for o in out)
+        while recent and recent[0] < self._now - POSE_RATE_WINDOW_S:
+            recent.popleft()
+        if self.stats.poses:
+            span = min(POSE_RATE_WINDOW_S, self._now - min(d.first_arrival_s for d in self.devices.values()))
+            self.stats.pose_rate_hz = len(recent) / span if span > 0 else 0.0
+
+
+class RevolutionSolver:
+    """``filter = false``: one independent solve_pose per revolution, on an azimuth sweep and the
+    elevation sweep that follows it; the same ``update`` interface as host.filter.PoseTracker."""
+
+    def __init__(self, constellation: Constellation, *, calibration=None, max_pair_gap_s: float = 0.1):
+        self.constellation = constellation
+        self.calibration = calibration
+        self.max_pair_gap_s = max_pair_gap_s
+        self._azimuth: tuple[np.ndarray, float] | None = None
+        self._previous = None
+
+    def update(self, axis: int, angles: np.ndarray, time_s: float, times_s=None):
+        """Keep an azimuth sweep; solve on the elevation sweep after it. Raises PoseError (a ValueError)."""
+        if axis == 0:
+            self._azimuth = (angles, time_s)
+            return None
+        if self._azimuth is None or not 0 <= time_s - self._azimuth[1] <= self.max_pair_gap_s:
+            return None
+        azimuth, self._azimuth = self._azimuth[0], None
+        sol = solve_pose(azimuth, angles, self.constellation, previous=self._previous,
+                         calibration=self.calibration)
+        self._previous = sol
+        if times_s is not None and np.isfinite(times_s).any():
+            time_s = float(np.nanmax(times_s))  # the pose is as of the last crossing, as the filter's
+        unknown = np.full(3, np.nan)  # a single solve knows no motion
+        covariance = sol.covariance if sol.covariance is not None else np.full((6, 6), np.nan)
+        return PoseEstimate(time_s, sol.position, sol.rotation, sol.quaternion, unknown, unknown,
+                            covariance, sol.rms_residual, sol.ambiguous,
+                            int(TrackFlags.AMBIGUOUS) if sol.ambiguous else 0)
+
+
+def _nack_reason(reason: int) -> str:
+    try:
+        return protocol.NackReason(reason).name
+    except ValueError:
+        return f"reason code {reason}"
