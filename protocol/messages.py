@@ -73,7 +73,23 @@ class Channel(IntEnum):
 
 
 class PayloadError(ValueError):
-    """A payload whose length or values do not fit its message type."""
+    """A payload whose length does not fit its message type."""
+
+
+class PayloadValueError(PayloadError):
+    """A payload of the right length holding a value its field does not allow."""
+
+
+def _slot_setters(cls, names: tuple[str, ...]) -> list:
+    """Setters that fill a frozen slotted dataclass's slots directly.
+
+    Decoding builds one Sweep and N SensorPulses per frame; the generated frozen ``__init__`` costs
+    more than all the rest of the decode, while setting the slots directly is about twice as fast.
+    """
+    return [getattr(cls, name).__set__ for name in names]
+
+
+_new = object.__new__
 
 
 @dataclass(frozen=True, slots=True)
@@ -97,6 +113,17 @@ class SensorPulse:
 
 
 NOT_SEEN = SensorPulse(0, 0, 0)
+_set_rise, _set_fall, _set_pulse_flags = _slot_setters(SensorPulse, ("rise", "fall", "flags"))
+
+
+def _make_pulse(rise: int, fall: int, flags: int) -> SensorPulse:
+    if not (rise or fall or flags):
+        return NOT_SEEN
+    pulse = _new(SensorPulse)
+    _set_rise(pulse, rise)
+    _set_fall(pulse, fall)
+    _set_pulse_flags(pulse, flags)
+    return pulse
 
 _DEVICE_INFO = struct.Struct("<BBBBIIIIB")
 _SWEEP = struct.Struct("<BBBBIQI")
@@ -106,6 +133,14 @@ _U32 = struct.Struct("<I")
 _SET_STREAM = struct.Struct("<BH")
 _ACK = struct.Struct("<BH")
 _NACK = struct.Struct("<BHB")
+_SWEEP_BY_COUNT: dict[int, struct.Struct] = {}  # a whole Sweep payload's layout per pulse count: one unpack
+
+
+def _sweep_struct(n: int) -> struct.Struct:
+    layout = _SWEEP_BY_COUNT.get(n)
+    if layout is None:
+        layout = _SWEEP_BY_COUNT[n] = struct.Struct(_SWEEP.format + "IIB" * n)
+    return layout
 
 
 def _check_len(payload: bytes, expected: int, name: str) -> None:
@@ -176,14 +211,38 @@ class Sweep(_Message):
     @classmethod
     def unpack(cls, payload: bytes, seq: int, device: int) -> Sweep:
         """Message from payload bytes."""
-        if len(payload) < _SWEEP.size:
-            raise PayloadError(f"Sweep payload is {len(payload)} bytes, at least {_SWEEP.size} needed")
-        axis, base, n, flags, index, sync, period = _SWEEP.unpack_from(payload)
-        _check_len(payload, _SWEEP.size + n * _PULSE.size, "Sweep")
+        size = len(payload)
+        if size < _SWEEP.size:
+            raise PayloadError(f"Sweep payload is {size} bytes, at least {_SWEEP.size} needed")
+        n = payload[2]
+        if size != _SWEEP.size + n * _PULSE.size:
+            raise PayloadError(f"Sweep payload is {size} bytes, expected {_SWEEP.size + n * _PULSE.size} "
+                               f"for {n} sensors")
+        axis, base, n, flags, index, sync, period, *ticks = _sweep_struct(n).unpack(payload)
         if axis > Axis.ELEVATION:
-            raise PayloadError(f"Sweep axis is {axis}, allowed 0 (azimuth) or 1 (elevation)")
-        pulses = tuple([SensorPulse(*p) for p in _PULSE.iter_unpack(payload[_SWEEP.size:])])
-        return cls(axis, index, sync, period, pulses, base, flags, seq=seq, device=device)
+            raise PayloadValueError(f"Sweep axis is {axis}, allowed 0 (azimuth) or 1 (elevation)")
+        it = iter(ticks)
+        return _make_sweep(axis, index, sync, period, tuple(map(_make_pulse, it, it, it)), base, flags,
+                           seq, device)
+
+
+_SWEEP_SETTERS = _slot_setters(Sweep, ("axis", "sweep_index", "sync_tick", "period_ticks", "pulses",
+                                        "base_station", "flags", "seq", "device"))
+
+
+def _make_sweep(axis, sweep_index, sync_tick, period_ticks, pulses, base_station, flags, seq, device) -> Sweep:
+    s_axis, s_index, s_sync, s_period, s_pulses, s_base, s_flags, s_seq, s_device = _SWEEP_SETTERS
+    sweep = _new(Sweep)
+    s_axis(sweep, axis)
+    s_index(sweep, sweep_index)
+    s_sync(sweep, sync_tick)
+    s_period(sweep, period_ticks)
+    s_pulses(sweep, pulses)
+    s_base(sweep, base_station)
+    s_flags(sweep, flags)
+    s_seq(sweep, seq)
+    s_device(sweep, device)
+    return sweep
 
 
 @dataclass(frozen=True, slots=True)
@@ -285,7 +344,8 @@ class SetStream(_Message):
         _check_len(payload, _SET_STREAM.size, "SetStream")
         sweeps, interval = _SET_STREAM.unpack(payload)
         if sweeps > StreamMode.PER_REVOLUTION:
-            raise PayloadError(f"SetStream sweeps is {sweeps}, allowed 0, 1 or 2")
+            raise PayloadValueError(f"SetStream sweeps is {sweeps}, allowed 0 (off), 1 (per sweep) or 2 "
+                                    f"(per revolution)")
         return cls(sweeps, interval, seq=seq, device=device)
 
 
@@ -330,4 +390,11 @@ class Nack(_Message):
 
 MESSAGE_CLASSES = {cls.TYPE: cls for cls in
                    (DeviceInfo, Sweep, Status, Pong, Ack, Nack, Ping, GetInfo, SetStream, ResetCounters)}
+COMMAND_FLAG = 0x80  # set in the type code of every host-to-board command
+REPLY_TYPE = {  # every command gets exactly one reply, of this type (or a Nack)
+    MessageType.GET_INFO: MessageType.DEVICE_INFO,
+    MessageType.PING: MessageType.PONG,
+    MessageType.SET_STREAM: MessageType.ACK,
+    MessageType.RESET_COUNTERS: MessageType.ACK,
+}
 Message = (DeviceInfo | Sweep | Status | Pong | Ack | Nack | Ping | GetInfo | SetStream | ResetCounters)

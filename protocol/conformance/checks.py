@@ -1,0 +1,285 @@
+"""The conformance checks: pure functions from a recorded Exchange to a PASS/FAIL with its evidence."""
+from __future__ import annotations
+
+import statistics
+from collections import Counter
+from dataclasses import dataclass, fields
+
+from ..framing import DecodeError, is_command, seq_gap
+from ..messages import (PROTOCOL_VERSION, Ack, Axis, Channel, DeviceInfo, Nack, NackReason, PulseFlags, Status,
+                        Sweep)
+from .exchange import ACKED, MALFORMED, Exchange
+
+DEFAULT_PERIOD_TOLERANCE = 0.02  # a base station's speed control holds its rate far tighter than 2 %
+MAX_LISTED = 3                   # violations quoted in full; the rest are counted
+
+
+@dataclass(frozen=True, slots=True)
+class CheckResult:
+    """One check's outcome: its name, what it checks, PASS or FAIL, and the evidence either way."""
+
+    name: str
+    description: str
+    passed: bool
+    evidence: str
+
+
+def _result(name: str, description: str, problems: list[str], ok_evidence: str) -> CheckResult:
+    if not problems:
+        return CheckResult(name, description, True, ok_evidence)
+    listed = "; ".join(problems[:MAX_LISTED])
+    more = f" (+{len(problems) - MAX_LISTED} more)" if len(problems) > MAX_LISTED else ""
+    return CheckResult(name, description, False, listed + more)
+
+
+def device_info_of(exchange: Exchange) -> DeviceInfo | None:
+    """The DeviceInfo that answered the first GetInfo, if any."""
+    for sent in exchange.probes("get_info")[:1]:
+        reply = exchange.first_reply(sent)
+        if reply and isinstance(reply[1].item, DeviceInfo):
+            return reply[1].item
+    return None
+
+
+def _ms(seconds: float) -> str:
+    return f"{seconds * 1e3:.0f} ms"
+
+
+def check_device_info(exchange: Exchange) -> CheckResult:
+    """GetInfo is answered with a DeviceInfo within the timeout, and its fields make sense."""
+    name, description = "device_info", f"GetInfo answered with a valid DeviceInfo within {exchange.timeout_s:g} s"
+    sent = exchange.probes("get_info")[0]
+    reply = exchange.first_reply(sent)
+    if reply is None:
+        return CheckResult(name, description, False, f"no DeviceInfo within {exchange.timeout_s:g} s of GetInfo")
+    received = reply[1]
+    info, latency = received.item, received.time - sent.time
+    if not isinstance(info, DeviceInfo):
+        return CheckResult(name, description, False, f"GetInfo answered with {info} instead of a DeviceInfo")
+    problems = []
+    if latency > exchange.timeout_s:
+        problems.append(f"DeviceInfo took {_ms(latency)}, more than the {exchange.timeout_s:g} s timeout")
+    if info.protocol_version != PROTOCOL_VERSION:
+        problems.append(f"protocol_version {info.protocol_version}, this suite checks {PROTOCOL_VERSION}")
+    for field in ("timer_clock_hz", "rotor_rate_mhz", "uart_baud"):
+        if getattr(info, field) <= 0:
+            problems.append(f"{field} is {getattr(info, field)}, must be > 0")
+    if not info.channels:
+        problems.append("no sensors (channels is empty)")
+    for i, code in enumerate(info.channels):
+        if Channel.CT16B1_CAP0 < code < Channel.GPIO:
+            problems.append(f"sensor {i} channel code {code}: allowed 0-3 (timer CAP0) or 0x10+n (GPIO pin n)")
+    repeated = [code for code, n in Counter(info.channels).items() if n > 1]
+    if repeated:
+        problems.append(f"channel(s) {repeated} used by several sensors; each input captures one sensor")
+    channels = ", ".join(Channel(c).name if c < Channel.GPIO else f"GPIO{c - Channel.GPIO}"
+                         for c in info.channels)
+    evidence = (f"DeviceInfo after {_ms(latency)}: firmware {'.'.join(map(str, info.firmware_version))}, "
+                f"protocol {info.protocol_version}, {info.timer_clock_hz} Hz / (PR {info.prescaler} + 1), "
+                f"{info.sensor_count} sensors on {channels}, rotor {info.rotor_rate_mhz / 1000:g} Hz, "
+                f"{info.uart_baud} baud")
+    return _result(name, description, problems, evidence)
+
+
+def _check_replies(exchange: Exchange, names: tuple[str, ...]) -> tuple[list[str], list[str]]:
+    """Problems and per-probe evidence for probes that must be answered within the timeout."""
+    problems, evidence = [], []
+    for name in names:
+        for sent in exchange.probes(name):
+            probe = sent.probe
+            reply = exchange.first_reply(sent)
+            if reply is None:
+                problems.append(f"{probe.description}: no reply within {exchange.timeout_s:g} s")
+                continue
+            item, latency = reply[1].item, reply[1].time - sent.time
+            if latency > exchange.timeout_s:
+                problems.append(f"{probe.description}: reply after {_ms(latency)}, timeout {exchange.timeout_s:g} s")
+            elif probe.reason is not None and not (isinstance(item, Nack) and item.reason == probe.reason):
+                got = (f"Nack {_reason(item.reason)}" if isinstance(item, Nack) else type(item).__name__)
+                problems.append(f"{probe.description}: {got}, expected Nack {probe.reason.name}")
+            elif probe.reason is None and isinstance(item, Nack):
+                problems.append(f"{probe.description}: refused with Nack {_reason(item.reason)}")
+            else:
+                evidence.append(f"{probe.name} {_ms(latency)}")
+    return problems, evidence
+
+
+def _reason(code: int) -> str:
+    return NackReason(code).name if code in NackReason._value2member_map_ else f"reason {code}"
+
+
+def check_ping(exchange: Exchange) -> CheckResult:
+    """Every Ping is answered by a Pong echoing its token within the timeout."""
+    problems, evidence = _check_replies(exchange, ("ping",))
+    count = len(exchange.probes("ping"))
+    return _result("ping", f"every Ping answered with its token within {exchange.timeout_s:g} s", problems,
+                   f"{count}/{count} Pings answered with their token ({', '.join(evidence)})")
+
+
+def check_acks(exchange: Exchange) -> CheckResult:
+    """SetStream and ResetCounters get exactly one Ack; no Ack/Nack answers nothing or answers twice."""
+    problems, evidence = _check_replies(exchange, ACKED)
+    replies = Counter((r.item.command_type, r.item.command_seq) for r in exchange.received
+                      if isinstance(r.item, (Ack, Nack)))
+    expected = {(s.probe.command_type, s.probe.command_seq) for s in exchange.sent}
+    for key, n in replies.items():
+        if key not in expected:
+            problems.append(f"{n} unsolicited Ack/Nack for type 0x{key[0]:02x} seq {key[1]}")
+        elif n > 1:
+            problems.append(f"{n} replies to the command of type 0x{key[0]:02x} seq {key[1]}, expected one")
+    return _result("acks", "SetStream and ResetCounters each get exactly one Ack; no stray Ack/Nack", problems,
+                   f"{len(evidence)} commands acknowledged once ({', '.join(evidence)}); no stray replies")
+
+
+def check_nacks(exchange: Exchange) -> CheckResult:
+    """Each malformed command is refused with a Nack naming the right reason, not silence."""
+    problems, evidence = _check_replies(exchange, MALFORMED)
+    return _result("nack_malformed", "malformed commands (bad length, value, type, version, CRC) get the right Nack",
+                   problems, f"{len(evidence)} malformed commands refused with the right reason "
+                             f"({', '.join(evidence)})")
+
+
+def check_frames(exchange: Exchange) -> CheckResult:
+    """Every frame from the board decodes, is a board-to-host type and comes from one device."""
+    errors = [(r.time, r.item) for r in exchange.received if isinstance(r.item, DecodeError)]
+    messages = [r.item for r in exchange.received if not isinstance(r.item, DecodeError)]
+    problems = []
+    if errors:
+        causes = Counter(item.cause.value for _, item in errors)
+        problems.append(f"{len(errors)} of {len(errors) + len(messages)} frames dropped "
+                        f"({', '.join(f'{c} x{n}' for c, n in causes.items())})")
+    commands = [m for m in messages if is_command(m)]
+    if commands:
+        problems.append(f"{len(commands)} host-to-board messages received from the board "
+                        f"(first: {type(commands[0]).__name__}); is the port echoing?")
+    devices = sorted({m.device for m in messages})
+    if len(devices) > 1:
+        problems.append(f"frames from several device ids {devices} on one port")
+    problems += [f"{item.cause.value} at {t:.3f} s ({item.size} bytes: {item.detail})" for t, item in errors]
+    skipped = f"; {exchange.discarded} bytes of a frame in flight skipped on connect" if exchange.discarded else ""
+    return _result("frames_valid", "every frame decodes (COBS, CRC, version, length, type, payload)", problems,
+                   f"{len(messages)} frames, all valid, device {devices[0] if devices else '-'}{skipped}")
+
+
+def check_sequence(exchange: Exchange) -> CheckResult:
+    """Sequence numbers run on by one per frame; a gap is acceptable only where damaged frames were dropped."""
+    last: dict[int, int] = {}
+    dropped_since = 0
+    explained, problems, count = [], [], 0
+    for received in exchange.received:
+        item = received.item
+        if isinstance(item, DecodeError):
+            dropped_since += 1
+            continue
+        if is_command(item):
+            continue  # our own commands echoed back: frames_valid reports them
+        count += 1
+        previous = last.get(item.device)
+        if previous is not None:
+            gap = seq_gap(previous, item.seq)
+            if gap and dropped_since:
+                explained.append(f"{previous}->{item.seq}")
+            elif gap == 0xFFFF:
+                problems.append(f"seq {item.seq} repeated at {received.time:.3f} s")
+            elif gap:
+                problems.append(f"seq jumped {previous}->{item.seq} at {received.time:.3f} s ({gap} missing) "
+                                f"with no damaged frame received in between")
+        last[item.device] = item.seq
+        dropped_since = 0
+    note = f"; {len(explained)} gaps where damaged frames were dropped ({', '.join(explained[:MAX_LISTED])})" \
+        if explained else ""
+    return _result("sequence", "sequence numbers continuous (+1 per frame, u16 wrap) or the gap is reported",
+                   problems, f"{count} frames in sequence{note}")
+
+
+def check_sweeps(exchange: Exchange, period_tolerance: float = DEFAULT_PERIOD_TOLERANCE) -> CheckResult:
+    """Sweeps: sensor count, period near nominal, ticks inside the period, axes alternating by index."""
+    name = "sweeps"
+    description = (f"Sweeps plausible: axes alternate, period within {period_tolerance:.1%} of nominal, "
+                   f"ticks inside the period, sensor count as DeviceInfo")
+    info = device_info_of(exchange)
+    if info is None:
+        return CheckResult(name, description, False, "no DeviceInfo to compare Sweeps against")
+    sweeps = [r for r in exchange.received if isinstance(r.item, Sweep)]
+    if len(sweeps) < 2:
+        return CheckResult(name, description, False,
+                           f"{len(sweeps)} Sweeps received while streaming; at least 2 are needed "
+                           f"(is the board under a running base station?)")
+    nominal = info.tick_hz * 1000 / info.rotor_rate_mhz
+    problems = []
+    previous: dict[tuple[int, int], Sweep] = {}
+    for received in sweeps:
+        sweep, at = received.item, f"sweep {received.item.sweep_index} at {received.time:.3f} s"
+        if len(sweep.pulses) != info.sensor_count:
+            problems.append(f"{at}: {len(sweep.pulses)} sensors, DeviceInfo says {info.sensor_count}")
+        if abs(sweep.period_ticks - nominal) > period_tolerance * nominal:
+            problems.append(f"{at}: period {sweep.period_ticks} ticks, nominal {nominal:.0f} "
+                            f"({sweep.period_ticks / nominal - 1:+.1%})")
+        for i, pulse in enumerate(sweep.pulses):
+            problem = _pulse_problem(pulse, sweep.period_ticks)
+            if problem:
+                problems.append(f"{at} sensor {i}: {problem}")
+        key = (sweep.device, sweep.base_station)
+        before = previous.get(key)
+        if before is not None:
+            step = (sweep.sweep_index - before.sweep_index) & 0xFFFFFFFF
+            if not 0 < step < 0x80000000:
+                problems.append(f"{at}: sweep index {before.sweep_index}->{sweep.sweep_index} does not advance")
+            elif (sweep.axis != before.axis) != (step % 2 == 1):
+                problems.append(f"{at}: axis {Axis(sweep.axis).name} after {Axis(before.axis).name} "
+                                f"{step} sweep(s) earlier; axes must alternate")
+            if sweep.sync_tick <= before.sync_tick:
+                problems.append(f"{at}: sync tick {sweep.sync_tick} not after {before.sync_tick}")
+        previous[key] = sweep
+    median = statistics.median(r.item.period_ticks for r in sweeps)
+    return _result(name, description, problems,
+                   f"{len(sweeps)} Sweeps, median period {median:.0f} ticks (nominal {nominal:.0f}, "
+                   f"{median / nominal - 1:+.3%}), axes alternate, all ticks inside the period")
+
+
+def _pulse_problem(pulse, period: int) -> str:
+    if not pulse.flags & PulseFlags.SEEN:
+        return "" if pulse.rise == pulse.fall == 0 else f"not seen but rise {pulse.rise}, fall {pulse.fall} (must be 0)"
+    if not pulse.rise < period:
+        return f"rise {pulse.rise} outside the period of {period} ticks"
+    if pulse.flags & PulseFlags.NO_FALL:
+        return "" if pulse.fall == 0 else f"NO_FALL but fall {pulse.fall} (must be 0)"
+    if not pulse.rise <= pulse.fall < period:
+        return f"fall {pulse.fall} not between rise {pulse.rise} and the period {period}"
+    return ""
+
+
+_COUNTERS = tuple(f.name for f in fields(Status) if f.name not in ("seq", "device"))
+
+
+def check_status(exchange: Exchange) -> CheckResult:
+    """Status counters never decrease, except the resettable ones across an acknowledged ResetCounters."""
+    name, description = "status_counters", "Status counters never decrease (except across ResetCounters)"
+    resets = set()
+    for sent in exchange.probes("reset_counters"):
+        reply = exchange.first_reply(sent)
+        if reply and isinstance(reply[1].item, Ack):
+            resets.add(reply[0])
+    statuses = [(i, r) for i, r in enumerate(exchange.received) if isinstance(r.item, Status)]
+    if len(statuses) < 2:
+        return CheckResult(name, description, False,
+                           f"{len(statuses)} Status received; SetStream asked for one every few hundred ms")
+    problems = []
+    (last_index, last), reset_seen = statuses[0], 0
+    for index, received in statuses[1:]:
+        reset = any(last_index < r < index for r in resets)
+        reset_seen += reset
+        for counter in _COUNTERS:
+            before, now = getattr(last.item, counter), getattr(received.item, counter)
+            if now < before and (counter == "uptime_ticks" or not reset):
+                problems.append(f"{counter} fell {before}->{now} at {received.time:.3f} s")
+        last_index, last = index, received
+    return _result(name, description, problems,
+                   f"{len(statuses)} Status, no counter decreased ({reset_seen} ResetCounters in between)")
+
+
+def run_checks(exchange: Exchange, *, period_tolerance: float = DEFAULT_PERIOD_TOLERANCE) -> list[CheckResult]:
+    """Every conformance check over one recorded exchange, in report order."""
+    return [check_device_info(exchange), check_ping(exchange), check_frames(exchange), check_sequence(exchange),
+            check_acks(exchange), check_nacks(exchange), check_sweeps(exchange, period_tolerance),
+            check_status(exchange)]

@@ -1,0 +1,138 @@
+"""The pure conformance checks on hand-built exchanges: each rule of docs/protocol.md, its edge cases
+(u16 wrap, ResetCounters, NO_FALL, late replies), and the evidence they print."""
+import dataclasses
+
+from protocol import (Ack, DecodeError, DeviceInfo, ErrorCause, Nack, NackReason, Pong, PulseFlags, SensorPulse,
+                      Status, Sweep, NOT_SEEN)
+from protocol.conformance import Exchange, Received, Sent, plan, run_checks
+from protocol.conformance.checks import check_acks, check_nacks, check_sequence, check_status, check_sweeps
+
+INFO = DeviceInfo((1, 0, 0), 72_000_000, 0, 15_000, 115_200, (0, 1, 2, 3))  # nominal period 4,800,000 ticks
+PERIOD = 4_800_000
+SEEN = PulseFlags.SEEN
+
+
+def sweep(index, axis=None, period=PERIOD, pulses=None):
+    pulses = pulses or (SensorPulse(1_000_000, 1_000_400, SEEN),) * 3 + (NOT_SEEN,)
+    return Sweep(index % 2 if axis is None else axis, index, 10_000_000 + index * PERIOD // 2, period, pulses)
+
+
+def reply_to(probe):
+    """What a correct board answers to one probe."""
+    if probe.name == "get_info":
+        return INFO
+    if probe.name == "ping":
+        return Pong(probe.token)
+    if probe.reason is not None:
+        return Nack(probe.command_type, probe.command_seq, probe.reason)
+    return Ack(probe.command_type, probe.command_seq)
+
+
+def exchange(*, stream=None, answer=reply_to, delay=0.01, statuses=None):
+    """A correct board's exchange; ``stream`` (messages) is sent after SetStream's Ack."""
+    t, sent, received = 0.0, [], []
+    for probe in plan(1.0):
+        sent.append(Sent(probe, t, len(received)))
+        reply = answer(probe)
+        if reply is not None:
+            received.append(Received(reply, t + delay))
+        if probe.name == "set_stream":
+            stream_items = stream if stream is not None else [sweep(i) for i in range(6)]
+            for item in stream_items + (statuses or [Status(10, uptime_ticks=1), Status(20, uptime_ticks=2)]):
+                received.append(Received(item, t + delay))
+        if probe.name == "reset_counters":
+            received.append(Received(Status(0, uptime_ticks=3), t + delay))
+        t += 0.1
+    seq = iter(range(65520, 70000))  # crosses the u16 wrap
+    received = [dataclasses.replace(r, item=r.item if isinstance(r.item, DecodeError) else
+                                    dataclasses.replace(r.item, seq=next(seq) & 0xFFFF)) for r in received]
+    return Exchange(tuple(sent), tuple(received), 0.5)
+
+
+def verdicts(ex):
+    return {r.name: r.passed for r in run_checks(ex)}
+
+
+def test_a_correct_exchange_passes_everything_across_the_seq_wrap():
+    ex = exchange()
+    assert [r.item.seq for r in ex.received[15:18]] == [65535, 0, 1]
+    results = run_checks(ex)
+    assert all(r.passed for r in results), [r for r in results if not r.passed]
+
+
+def test_sequence_gap_without_damage_fails_and_with_damage_is_reported():
+    ex = exchange()
+    items = list(ex.received)
+    del items[5]  # a frame silently missing
+    result = check_sequence(dataclasses.replace(ex, received=tuple(items)))
+    assert not result.passed and "1 missing" in result.evidence
+    items.insert(5, Received(DecodeError(ErrorCause.CRC, 70, "CRC-32 mismatch"), 0.2))
+    result = check_sequence(dataclasses.replace(ex, received=tuple(items)))
+    assert result.passed and "1 gaps where damaged frames were dropped" in result.evidence
+
+
+def test_repeated_seq_fails():
+    ex = exchange()
+    items = list(ex.received)
+    items[6] = dataclasses.replace(items[6], item=dataclasses.replace(items[6].item, seq=items[5].item.seq))
+    items = items[:7]
+    assert not check_sequence(dataclasses.replace(ex, received=tuple(items))).passed
+
+
+def test_sweep_rules():
+    ok = [sweep(i) for i in range(4)]
+    assert check_sweeps(exchange(stream=ok)).passed
+    # A missed sweep window keeps the parity: index +2 on the same axis is fine, +1 on the same axis is not.
+    assert check_sweeps(exchange(stream=[sweep(0), sweep(2), sweep(3)])).passed
+    assert "axes must alternate" in check_sweeps(exchange(stream=[sweep(0), sweep(1, axis=0)])).evidence
+    assert "does not advance" in check_sweeps(exchange(stream=[sweep(3), sweep(3)])).evidence
+    late = sweep(1, period=int(PERIOD * 1.03))
+    result = check_sweeps(exchange(stream=[sweep(0), late]))
+    assert not result.passed and "+3.0%" in result.evidence
+    assert check_sweeps(exchange(stream=[sweep(0), late]), period_tolerance=0.05).passed
+    outside = (SensorPulse(PERIOD, PERIOD + 10, SEEN),) + (NOT_SEEN,) * 3
+    assert "outside the period" in check_sweeps(exchange(stream=[sweep(0), sweep(1, pulses=outside)])).evidence
+    backwards = (SensorPulse(500, 400, SEEN),) + (NOT_SEEN,) * 3
+    assert "not between rise" in check_sweeps(exchange(stream=[sweep(0), sweep(1, pulses=backwards)])).evidence
+    no_fall = (SensorPulse(500, 0, SEEN | PulseFlags.NO_FALL),) + (NOT_SEEN,) * 3
+    assert check_sweeps(exchange(stream=[sweep(0), sweep(1, pulses=no_fall)])).passed
+    ghost = (SensorPulse(500, 600, 0),) + (NOT_SEEN,) * 3
+    assert "not seen but rise 500" in check_sweeps(exchange(stream=[sweep(0), sweep(1, pulses=ghost)])).evidence
+    three = (NOT_SEEN,) * 3
+    assert "3 sensors, DeviceInfo says 4" in check_sweeps(exchange(stream=[sweep(0), sweep(1, pulses=three)])).evidence
+    assert "0 Sweeps received" in check_sweeps(exchange(stream=[])).evidence
+
+
+def test_sweeps_need_device_info():
+    ex = exchange(answer=lambda p: None if p.name == "get_info" else reply_to(p))
+    v = verdicts(ex)
+    assert not v["device_info"] and not v["sweeps"]
+
+
+def test_status_counters_may_only_fall_across_an_acknowledged_reset():
+    assert check_status(exchange()).passed  # 20 -> 0 across ResetCounters
+    falls = [Status(10, uptime_ticks=5), Status(9, uptime_ticks=6)]
+    result = check_status(exchange(statuses=falls))
+    assert not result.passed and "edges_captured fell 10->9" in result.evidence
+    uptime_back = [Status(10, uptime_ticks=5), Status(11, uptime_ticks=4)]
+    assert "uptime_ticks fell" in check_status(exchange(statuses=uptime_back)).evidence
+    refused = exchange(answer=lambda p: Nack(p.command_type, p.command_seq, NackReason.BAD_VALUE)
+                       if p.name == "reset_counters" else reply_to(p))
+    assert not check_status(refused).passed  # without the Ack, 20 -> 0 is a decrease
+
+
+def test_nack_with_the_wrong_reason_or_late_fails():
+    wrong = exchange(answer=lambda p: Nack(p.command_type, p.command_seq, NackReason.BAD_VALUE)
+                     if p.name == "bad_length" else reply_to(p))
+    result = check_nacks(wrong)
+    assert not result.passed and "Nack BAD_VALUE, expected Nack BAD_LENGTH" in result.evidence
+    late = exchange(delay=0.7)
+    assert not check_nacks(late).passed and "timeout 0.5 s" in check_nacks(late).evidence
+
+
+def test_duplicate_and_unsolicited_acks_fail():
+    ex = exchange()
+    ack = next(r for r in ex.received if isinstance(r.item, Ack))
+    assert "2 replies" in check_acks(dataclasses.replace(ex, received=ex.received + (ack,))).evidence
+    stray = Received(Ack(0x83, 999), 0.9)
+    assert "unsolicited" in check_acks(dataclasses.replace(ex, received=ex.received + (stray,))).evidence

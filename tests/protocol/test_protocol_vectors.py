@@ -1,0 +1,138 @@
+"""Golden vectors (tests/vectors/protocol_v1.json) against the encoder, the decoder and an independent
+reference built from docs/protocol.md: a bitwise CRC-32, a byte-by-byte COBS and the field tables."""
+import json
+from pathlib import Path
+
+import pytest
+
+import protocol
+from protocol import Decoder, DeviceInfo, SensorPulse, Sweep, encode
+
+VECTORS = json.loads((Path(__file__).parents[1] / "vectors" / "protocol_v1.json").read_text())
+
+
+def crc32_reference(data: bytes) -> int:
+    """CRC-32/ISO-HDLC bit by bit: reflected poly 0x04C11DB7 (0xEDB88320), init and xorout 0xFFFFFFFF."""
+    crc = 0xFFFFFFFF
+    for byte in data:
+        crc ^= byte
+        for _ in range(8):
+            crc = (crc >> 1) ^ (0xEDB88320 if crc & 1 else 0)
+    return crc ^ 0xFFFFFFFF
+
+
+def cobs_reference(data: bytes) -> bytes:
+    """COBS as in Cheshire & Baker: each zero becomes the distance to the next zero; runs capped at 254."""
+    out, group = bytearray(), bytearray()
+    for byte in data:
+        if byte == 0:
+            out += bytes([len(group) + 1]) + group
+            group.clear()
+        else:
+            group.append(byte)
+            if len(group) == 254:
+                out += b"\xff" + group
+                group.clear()
+    return bytes(out + bytes([len(group) + 1]) + group)
+
+
+# Payload layouts, written from the tables of docs/protocol.md: (field, size in bytes), little-endian.
+LAYOUT = {
+    "DeviceInfo": [("fw_major", 1), ("fw_minor", 1), ("fw_patch", 1), ("protocol_version", 1),
+                   ("timer_clock_hz", 4), ("prescaler", 4), ("rotor_rate_mhz", 4), ("uart_baud", 4), ("n", 1)],
+    "Sweep": [("axis", 1), ("base_station", 1), ("n", 1), ("flags", 1), ("sweep_index", 4), ("sync_tick", 8),
+              ("period_ticks", 4)],
+    "Status": [("edges_captured", 4), ("captures_overwritten", 4), ("syncs_decoded", 4), ("syncs_rejected", 4),
+               ("uart_overruns", 4), ("timer_wraps", 4), ("uptime_ticks", 8)],
+    "Ping": [("token", 4)], "Pong": [("token", 4)], "GetInfo": [], "ResetCounters": [],
+    "SetStream": [("sweeps", 1), ("status_interval_ms", 2)],
+    "Ack": [("command_type", 1), ("command_seq", 2)],
+    "Nack": [("command_type", 1), ("command_seq", 2), ("reason", 1)],
+}
+TYPE_CODE = {"DeviceInfo": 0x01, "Sweep": 0x02, "Status": 0x03, "Pong": 0x04, "Ack": 0x05, "Nack": 0x06,
+             "Ping": 0x81, "GetInfo": 0x82, "SetStream": 0x83, "ResetCounters": 0x84}
+
+
+def reference_frame(kind: str, fields: dict) -> bytes:
+    values = dict(fields)
+    if kind == "DeviceInfo":
+        values.update(fw_major=fields["firmware_version"][0], fw_minor=fields["firmware_version"][1],
+                      fw_patch=fields["firmware_version"][2], n=len(fields["channels"]))
+    if kind == "Sweep":
+        values["n"] = len(fields["pulses"])
+    payload = b"".join(values[name].to_bytes(size, "little") for name, size in LAYOUT[kind])
+    if kind == "DeviceInfo":
+        payload += bytes(fields["channels"])
+    if kind == "Sweep":
+        payload += b"".join(r.to_bytes(4, "little") + f.to_bytes(4, "little") + bytes([fl])
+                            for r, f, fl in fields["pulses"])
+    header = bytes([1, TYPE_CODE[kind]]) + fields["seq"].to_bytes(2, "little") + \
+        fields["device"].to_bytes(2, "little") + len(payload).to_bytes(2, "little")
+    body = header + payload
+    return cobs_reference(body + crc32_reference(body).to_bytes(4, "little")) + b"\x00"
+
+
+def message_of(vector: dict):
+    cls = getattr(protocol, vector["type"])
+    fields = dict(vector["fields"])
+    if cls is Sweep:
+        fields["pulses"] = tuple(SensorPulse(*p) for p in fields["pulses"])
+    if cls is DeviceInfo:
+        fields["firmware_version"] = tuple(fields["firmware_version"])
+        fields["channels"] = tuple(fields["channels"])
+    return cls(**fields)
+
+
+def test_references_match_their_published_check_values():
+    assert crc32_reference(b"123456789") == 0xCBF43926  # the CRC catalogue's check value
+    # Wikipedia's COBS examples (without the delimiter).
+    assert cobs_reference(b"\x00") == bytes.fromhex("0101")
+    assert cobs_reference(b"\x00\x00") == bytes.fromhex("010101")
+    assert cobs_reference(bytes.fromhex("11220033")) == bytes.fromhex("0311220233")
+    assert cobs_reference(bytes.fromhex("11223344")) == bytes.fromhex("0511223344")
+    assert cobs_reference(bytes.fromhex("11000000")) == bytes.fromhex("0211010101")
+    assert cobs_reference(bytes(range(1, 255))) == b"\xff" + bytes(range(1, 255)) + b"\x01"
+
+
+def test_ping_vector_as_derived_by_hand_in_the_doc():
+    # docs/protocol.md, "Worked example": header, payload, CRC and COBS groups written out by hand.
+    body = bytes.fromhex("01 81 0200 0700 0400" "0100ED5E")
+    assert crc32_reference(body) == 0x1C016D5A
+    frame = bytes.fromhex("04 018102 02 07 02 04 02 01 07 ED5E5A6D011C 00")
+    assert cobs_reference(body + bytes.fromhex("5A6D011C")) + b"\x00" == frame
+    assert encode(protocol.Ping(0x5EED0001, seq=2, device=7)) == frame
+    assert Decoder().feed(frame) == [protocol.Ping(0x5EED0001, seq=2, device=7)]
+    assert VECTORS["messages"][0]["hex"] == frame.hex()
+
+
+@pytest.mark.parametrize("vector", VECTORS["messages"], ids=lambda v: v["name"])
+def test_message_vector(vector):
+    frame = bytes.fromhex(vector["hex"])
+    message = message_of(vector)
+    assert reference_frame(vector["type"], vector["fields"]) == frame
+    assert encode(message) == frame
+    assert Decoder().feed(frame) == [message]
+
+
+@pytest.mark.parametrize("vector", VECTORS["errors"], ids=lambda v: v["name"])
+def test_error_vector(vector):
+    (error,) = Decoder().feed(bytes.fromhex(vector["hex"]))
+    assert isinstance(error, protocol.DecodeError)
+    assert error.cause.value == vector["cause"]
+    assert error.size == len(vector["hex"]) // 2
+
+
+def test_every_message_type_has_a_vector():
+    assert {v["type"] for v in VECTORS["messages"]} == set(TYPE_CODE)
+
+
+def test_frames_quoted_in_the_doc_are_golden_vectors():
+    import re
+    doc = (Path(__file__).parents[2] / "docs" / "protocol.md").read_text()
+    known = {v["hex"] for v in VECTORS["messages"] + VECTORS["errors"]}
+    quoted = [m.replace(" ", "").lower() for m in re.findall(r"`((?:[0-9A-F]{2} ){12,}00)`", doc)]
+    example = doc[doc.index("5. Append the delimiter"):doc.index("The test suite rebuilds")]
+    sweep = doc[doc.index("wire     "):]
+    sweep = sweep[:sweep.index("```")]
+    quoted += ["".join(re.findall(r"\b[0-9A-F]{2}\b", text)).lower() for text in (example, sweep)]
+    assert len(quoted) == 7 and set(quoted) <= known
