@@ -1,0 +1,393 @@
+"""The world as a SimPy simulation: rotors, blinker and every sensor's front end, down to comparator edges.
+
+Time is integer picoseconds (env.now). The world does not depend on anything downstream, so each
+producer (one process per rotor, one for the blinker) computes the light of a whole chunk of
+revolutions one chunk ahead, vectorised with numpy; each sensor's front-end process turns its light
+into comparator edges. `advance(until_ps)` runs the environment and hands out the edges before
+until_ps, exact and in order.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import simpy
+
+from . import frontend, optics, sync, trajectory
+from .config import WorldConfig
+from .edges import Edge
+from .timeline import Timeline
+
+REVS_PER_CHUNK = 64
+# Pulses of a later chunk can begin at most this much before its first zero (sync rise, jitter).
+GUARD_PS = 5_000_000_000
+STREAM_LASER, STREAM_BLINKER, STREAM_FRONT_END, STREAM_TRAJECTORY = 21, 22, 23, 24
+_SOURCES = 3  # two rotors and the blinker deposit light for each chunk
+
+
+@dataclass(frozen=True)
+class Crossing:
+    """Ground truth of one fan passing one sensor (whether or not light reached the photodiode)."""
+
+    time_ps: int          # when the fan plane contains the sensor (the pulse centre)
+    object_id: int
+    sensor: int
+    axis: int             # 0 azimuth (R1), 1 elevation (R2)
+    angle_rad: float      # the sensor's true sweep-plane angle then: atan2(y, x) or atan2(y, z)
+    position: np.ndarray  # (3,) the sensor in the base frame, metres
+    lit: bool = True      # the fan's light reached it (in the fan, facing, not occluded, not dropped)
+
+
+class _Object:
+    def __init__(self, object_id: int, oc, seed: int):
+        self.object_id = object_id
+        self.constellation = oc.constellation
+        self.trajectory = trajectory.build(oc.trajectory, np.random.default_rng([seed, STREAM_TRAJECTORY, object_id]))
+        self.body_centers = np.array([b.center_m for b in oc.body]).reshape(-1, 3)
+        self.body_radii = np.array([b.radius_m for b in oc.body])
+        self.laser_rng = [np.random.default_rng([seed, STREAM_LASER, axis, object_id]) for axis in (0, 1)]
+        self.sync_rng = np.random.default_rng([seed, STREAM_BLINKER, object_id])
+
+    def sensors_at(self, t_s: np.ndarray):
+        """Sensor positions and normals (M, S, 3) in the base frame at times t_s (M,)."""
+        rot, p = self.trajectory.pose(t_s)
+        pos = np.swapaxes(rot @ self.constellation.positions.T, 1, 2) + p[:, None, :]
+        nrm = np.swapaxes(rot @ self.constellation.normals.T, 1, 2)
+        return pos, nrm, rot, p
+
+    def sensors_at_own_times(self, t_s: np.ndarray):
+        """Sensor s at time t_s[..., s]: positions, normals (..., S, 3), poses (..., S, 3, 3), (..., S, 3)."""
+        shape = t_s.shape
+        rot, p = self.trajectory.pose(t_s.ravel())
+        rot, p = rot.reshape(shape + (3, 3)), p.reshape(shape + (3,))
+        pos = (rot @ self.constellation.positions[:, :, None])[..., 0] + p
+        nrm = (rot @ self.constellation.normals[:, :, None])[..., 0]
+        return pos, nrm, rot, p
+
+
+class _Pending:
+    """Rows produced ahead of time (numpy columns), handed out in (time, object, sensor) order."""
+
+    def __init__(self):
+        self.rows: dict | None = None
+        self.start = 0          # rows before this were handed out
+        self.new: list[dict] = []
+
+    def add(self, **columns) -> None:
+        if len(columns["time"]):
+            self.new.append(columns)
+
+    def pop_before(self, t: int) -> dict | None:
+        """The rows with time < t, sorted; None if there are none."""
+        if self.new:
+            parts = ([{k: v[self.start:] for k, v in self.rows.items()}] if self.rows else []) + self.new
+            rows = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
+            order = np.lexsort((rows["sensor"], rows["object"], rows["time"]))
+            self.rows, self.start, self.new = {k: v[order] for k, v in rows.items()}, 0, []
+        if not self.rows:
+            return None
+        time = self.rows["time"]
+        if self.start >= len(time) or time[self.start] >= t:
+            return None
+        end = int(time.searchsorted(t))
+        out = {k: v[self.start:end] for k, v in self.rows.items()}
+        self.start = end
+        return out
+
+
+class _Light:
+    """Light reaching one sensor in one chunk: Gaussian laser pulses and rectangular sync floods."""
+
+    __slots__ = ("gauss", "rect")
+
+    def __init__(self):
+        self.gauss, self.rect = [], []
+
+
+class World:
+    """The emulated world of one base station and its tracked objects (see module docstring)."""
+
+    def __init__(self, config: WorldConfig, seed: int):
+        self.config, self.seed = config, seed
+        self.env = simpy.Environment()
+        self.timeline = Timeline(config, seed, REVS_PER_CHUNK)
+        self.rotor_period_ps = round(1e12 / config.rotor_rate_hz)
+        self.objects = [_Object(i, oc, seed) for i, oc in enumerate(config.objects)]
+        fe = config.front_end
+        self._gain = fe.transimpedance_ohm * fe.responsivity_a_w * fe.area_m2    # V per W/m^2
+        self._v_hi, self._v_lo = fe.threshold_v + fe.hysteresis_v / 2, fe.threshold_v - fe.hysteresis_v / 2
+        self._noise = frontend.noise_rms(fe.noise_v, fe.ambient_w_m2, fe.area_m2, fe.responsivity_a_w,
+                                         fe.transimpedance_ohm, fe.bandwidth_hz)
+        self._sigma_amp_ps = frontend.amplifier_sigma(fe.bandwidth_hz) * 1e12
+        self._cos_fov = math.cos(fe.fov_half_angle_rad)
+        self._occ_c = np.array([o.center_m for o in config.occluders]).reshape(-1, 3)
+        self._occ_r = np.array([o.radius_m for o in config.occluders])
+        self._light: dict[int, dict] = {}
+        self._deposits: dict[int, int] = {}
+        self._ready: dict[int, simpy.Event] = {}
+        self._edges = _Pending()
+        self._crossings = _Pending()
+        self._taken: list[Crossing] = []
+        self._until = 0
+        self._next_wake = 0   # the earliest time a producer waits for (front ends follow producers)
+        for axis in (0, 1):
+            self.env.process(self._rotor(axis))
+        self.env.process(self._blinker())
+        for obj in self.objects:
+            for s in range(obj.constellation.size):
+                self.env.process(self._front_end(obj, s))
+
+    # ----------------------------------------------------------------------------------- public
+
+    def advance(self, until_ps: int) -> list[Edge]:
+        """Run up to until_ps; every edge with previous until <= time_ps < until_ps, sorted."""
+        until_ps = int(until_ps)
+        if until_ps < self._until:
+            raise ValueError(f"advance(until_ps={until_ps}): time only moves forward (now {self._until})")
+        if until_ps > self._next_wake:  # else no process is due before until_ps: skip SimPy's overhead
+            self.env.run(until=until_ps)
+        self._until = until_ps
+        rows = self._edges.pop_before(until_ps)
+        if rows is None:
+            return []
+        return list(map(Edge, rows["time"].tolist(), rows["object"].tolist(), rows["sensor"].tolist(),
+                        rows["rising"].tolist()))
+
+    def pose_at(self, object_id: int, time_ps: int) -> tuple[np.ndarray, np.ndarray]:
+        """Ground-truth pose of an object: (R (3, 3) object->base, p (3,))."""
+        rot, p = self.objects[object_id].trajectory.pose(np.array([time_ps * 1e-12]))
+        return np.array(rot[0]), np.array(p[0])
+
+    @property
+    def crossings(self) -> list[Crossing]:
+        """Ground truth of every fan crossing before the last `advance` that was not yet taken."""
+        self._collect_crossings()
+        return list(self._taken)
+
+    def take_crossings(self) -> list[Crossing]:
+        """The crossings so far (as `crossings`), forgetting them, so long runs stay small."""
+        self._collect_crossings()
+        taken, self._taken = self._taken, []
+        return taken
+
+    # ------------------------------------------------------------------------------- processes
+
+    def _producer_schedule(self, c: int):
+        """Chunks 0 and 1 at once; chunk c at the start of chunk c - 1, so a chunk is always ready ahead."""
+        if c >= 2:
+            start = self.timeline.chunk(c - 1).origin
+            if start > self.env.now:
+                self._next_wake = start
+                yield self.env.timeout(start - self.env.now)
+
+    def _rotor(self, axis: int):
+        c = 0
+        while True:
+            yield from self._producer_schedule(c)
+            self._deposit(c, self._laser_chunk(axis, self.timeline.chunk(c)))
+            c += 1
+
+    def _blinker(self):
+        c = 0
+        while True:
+            yield from self._producer_schedule(c)
+            self._deposit(c, self._sync_chunk(self.timeline.chunk(c)))
+            c += 1
+
+    def _front_end(self, obj: _Object, s: int):
+        rng = np.random.default_rng([self.seed, STREAM_FRONT_END, obj.object_id, s])
+        key = (obj.object_id, s)
+        pending = (np.empty(0), np.empty(0))
+        origin = None
+        c = 0
+        while True:
+            yield self._ready_event(c)
+            ch = self.timeline.chunk(c)
+            light = self._light[c].pop(key, None)
+            if not self._light[c]:
+                del self._light[c]
+            if origin is not None:
+                pending = (pending[0] + (origin - ch.origin), pending[1] + (origin - ch.origin))
+            origin = ch.origin
+            rises, falls = [pending[0]], [pending[1]]
+            if light is not None:
+                for tc, sigma, amp in light.gauss:
+                    z = rng.standard_normal((3, len(tc)))
+                    r, f, seen = frontend.gaussian_edges(tc, sigma, amp, self._v_hi, self._v_lo, self._noise, z)
+                    rises.append(r[seen]), falls.append(f[seen])
+                for t0, width, sigma, amp in light.rect:
+                    z = rng.standard_normal((3, len(t0)))
+                    r, f, seen = frontend.rect_edges(t0, width, sigma, amp, self._v_hi, self._v_lo, self._noise, z)
+                    rises.append(r[seen]), falls.append(f[seen])
+            rise, fall = frontend.merge(np.concatenate(rises), np.concatenate(falls))
+            horizon = ch.zero[0][-1] - GUARD_PS
+            final = fall < horizon
+            pending = (rise[~final], fall[~final])
+            rise = np.rint(rise[final]).astype(np.int64) + ch.origin
+            fall = np.rint(fall[final]).astype(np.int64) + ch.origin
+            started = rise >= 0  # the world starts at 0: a pulse already under way then is not seen
+            n = int(started.sum())
+            if n:
+                self._edges.add(time=np.concatenate([rise[started], fall[started]]),
+                                object=np.full(2 * n, obj.object_id), sensor=np.full(2 * n, s),
+                                rising=np.concatenate([np.ones(n, bool), np.zeros(n, bool)]))
+            c += 1
+
+    def _ready_event(self, c: int) -> simpy.Event:
+        if c not in self._ready:
+            self._ready[c] = self.env.event()
+        return self._ready[c]
+
+    def _deposit(self, c: int, per_sensor: dict) -> None:
+        """Add one producer's light for chunk c; the last of the three releases the front ends."""
+        chunk_light = self._light.setdefault(c, {})
+        for key, (gauss, rect) in per_sensor.items():
+            light = chunk_light.setdefault(key, _Light())
+            light.gauss += gauss
+            light.rect += rect
+        self._deposits[c] = self._deposits.get(c, 0) + 1
+        if self._deposits[c] == _SOURCES:
+            del self._deposits[c]
+            for obj in self.objects:  # every sensor's front end takes its entry (possibly empty)
+                for s in range(obj.constellation.size):
+                    chunk_light.setdefault((obj.object_id, s), None)
+            if not chunk_light:
+                del self._light[c]
+            self._ready_event(c).succeed()
+            self._ready.pop(c - 2, None)  # every front end has taken chunks c - 2 and c - 1 by now
+
+    # ------------------------------------------------------------------------------ the physics
+
+    def _blocked(self, obj: _Object, a: np.ndarray, b: np.ndarray, rot: np.ndarray, p: np.ndarray) -> np.ndarray:
+        """Segments sensor a -> emitter b (..., 3) hidden by a room occluder or the object's body
+        (rot (..., 3, 3), p (..., 3): the object's pose for each segment, broadcastable)."""
+        if not len(self._occ_r) and not len(obj.body_radii):
+            return np.zeros(a.shape[:-1], bool)
+        start = a + 1e-3 * (b - a) / np.linalg.norm(b - a, axis=-1, keepdims=True)  # off the sensor's own surface
+        blocked = optics.segment_blocked(start, b, self._occ_c, self._occ_r)
+        if len(obj.body_radii):
+            centers = np.einsum("...ij,kj->...ki", rot, obj.body_centers) + p[..., None, :]
+            blocked |= optics.segment_blocked(start, b, centers, obj.body_radii)
+        return blocked
+
+    def _solve_crossings(self, obj: _Object, axis: int, ch, center: np.ndarray, tilt: float):
+        """Rotor angles (K, S) where the fan plane meets each moving sensor: the root of n(a) . q(t(a)) = 0."""
+        K, S = len(ch.period[axis]), obj.constellation.size
+        t_mid = ch.zero[axis][:-1] + ch.period[axis] / 2
+        pos, _, _, _ = obj.sensors_at((ch.origin + t_mid) * 1e-12)
+        angle = optics.plane_angle(pos - center, axis, tilt)                  # (K, S)
+        if obj.trajectory.is_static:  # where the plane meets a still sensor does not depend on when
+            return angle, np.ones((K, S), bool)
+        # Fixed-point iteration a <- angle(q(t(a))); it contracts by r = (sensor's angular speed seen
+        # from the rotor) / (rotor's), and Aitken's extrapolation a + step / (1 - r), with r measured
+        # from two successive steps, takes it to machine precision in three or four rounds.
+        ok = np.zeros((K, S), bool)
+        previous = np.zeros((K, S))
+        for _ in range(60):
+            pos, _, _, _ = obj.sensors_at_own_times((ch.origin + ch.time_of_angle(axis, angle)) * 1e-12)
+            new = optics.plane_angle(pos - center, axis, tilt)
+            step = np.mod(new - angle + np.pi, 2 * np.pi) - np.pi
+            ratio = np.divide(step, previous, out=np.zeros_like(step), where=np.abs(previous) > 1e-11)
+            ratio = np.where(np.abs(ratio) < 0.5, ratio, 0.0)
+            angle = angle + step / (1 - ratio)
+            previous = step
+            if np.all(np.abs(step) < 1e-12):  # 1e-12 rad of rotor turn is 0.01 ps at 15 Hz
+                ok[:] = True
+                break
+        else:
+            ok = np.abs(step) < 1e-9
+        ok &= (angle >= 0) & (angle < 2 * np.pi)
+        return angle, ok
+
+    def _laser_chunk(self, axis: int, ch) -> dict:
+        rotor = self.config.base_station.azimuth_rotor if axis == 0 else self.config.base_station.elevation_rotor
+        laser = self.config.laser
+        imp = self.config.imperfections
+        center, tilt = np.array(rotor.axis_offset_m), rotor.fan_tilt_rad
+        out = {}
+        for obj in self.objects:
+            K, S = len(ch.period[axis]), obj.constellation.size
+            angle, ok = self._solve_crossings(obj, axis, ch, center, tilt)
+            t = ch.time_of_angle(axis, angle)                                   # (K, S) ps offsets
+            t_s = (ch.origin + t) * 1e-12
+            pos, nrm, rot, p = obj.sensors_at_own_times(t_s)
+            q = pos - center
+            r = np.linalg.norm(q, axis=-1)
+            cos_inc = -np.sum(nrm * q, -1) / r
+            in_fan = optics.fan_elevation(angle, q, axis) <= laser.fan_half_angle_rad
+            u = obj.laser_rng[axis].random((4, K, S))   # drop, reflection, its delay, its gain: fixed draws
+            blocked = self._blocked(obj, pos, np.broadcast_to(center, pos.shape), rot, p)
+            lit = ok & in_fan & (cos_inc >= self._cos_fov) & ~blocked & (u[0] >= imp.drop_probability)
+            # How fast the fan's plane passes the (moving) sensor: ds/dt = -cos(tilt) (u . q) da/dt + n . v.
+            rate = ch.angle_rate(axis, angle)
+            speed = np.cos(tilt) * np.sum(optics.central_ray(angle, axis) * q, -1) * rate       # m/ps
+            if not obj.trajectory.is_static:
+                h = 1e-6  # a forward difference is plenty: n . v changes the width by < 1 %
+                p_plus, _, _, _ = obj.sensors_at_own_times(t_s + h)
+                vel = (p_plus - pos) / h * 1e-12                                               # m/ps
+                speed = speed - np.sum(optics.normal(angle, axis, tilt) * vel, -1)
+            w = optics.beam_radius(r, laser.waist_radius_m, laser.waist_distance_m, laser.divergence_rad)
+            sigma_light = w / (2 * np.maximum(np.abs(speed), 1e-30))                               # ps
+            sigma = np.hypot(sigma_light, self._sigma_amp_ps)
+            amp = (self._gain * optics.peak_irradiance(r, laser.power_w, laser.fan_half_angle_rad, w)
+                   * np.maximum(cos_inc, 0) * sigma_light / sigma)
+            n_ok = int(ok.sum())
+            self._crossings.add(time=ch.origin + np.rint(t[ok]).astype(np.int64), object=np.full(n_ok, obj.object_id),
+                                sensor=np.nonzero(ok)[1], axis=np.full(n_ok, axis),
+                                angle=self._true_angle(pos[ok], axis), position=pos[ok], lit=lit[ok])
+            refl = lit & (u[1] < imp.reflection_probability)
+            lo, hi = imp.reflection_delay_s
+            delay = (lo + (hi - lo) * u[2]) * 1e12
+            glo, ghi = imp.reflection_gain
+            gain = glo + (ghi - glo) * u[3]
+            for s in range(S):
+                m, mr = lit[:, s], refl[:, s]
+                gauss = [(t[m, s], sigma[m, s], amp[m, s])]
+                if mr.any():
+                    gauss.append((t[mr, s] + delay[mr, s], sigma[mr, s], amp[mr, s] * gain[mr, s]))
+                out[(obj.object_id, s)] = (gauss, [])
+        return out
+
+    @staticmethod
+    def _true_angle(pos: np.ndarray, axis: int) -> np.ndarray:
+        return np.arctan2(pos[..., 1], pos[..., 0]) if axis == 0 else np.arctan2(pos[..., 1], pos[..., 2])
+
+    def _sync_chunk(self, ch) -> dict:
+        bl, imp = self.config.blinker, self.config.imperfections
+        spacing = sync.STATION_SPACING_S[self.config.base_station.station_id] * 1e12
+        led = np.array(bl.position_m)
+        m_exp = -math.log(2) / math.log(math.cos(bl.half_angle_rad))   # cos^m pattern, half at half_angle
+        sigma = math.hypot(bl.rise_time_s * 1e12 / frontend.RISE_10_90_PER_SIGMA, self._sigma_amp_ps)
+        # Both axes' pairs of the chunk: starts and widths of P1 and P2, in time order per axis.
+        starts, widths = [], []
+        for axis in (0, 1):
+            t0 = ch.sync[axis]
+            w2 = np.where(ch.bit[axis] == 1, sync.P2_WIDTH_S[1], sync.P2_WIDTH_S[0]) * 1e12
+            starts += [t0, t0 + spacing]
+            widths += [np.full(len(t0), sync.P1_WIDTH_S[axis] * 1e12), w2]
+        starts, widths = np.concatenate(starts), np.concatenate(widths)
+        mid = starts + widths / 2
+        out = {}
+        for obj in self.objects:
+            pos, nrm, rot, p = obj.sensors_at((ch.origin + mid) * 1e-12)        # (M, S, 3)
+            d = pos - led
+            r = np.linalg.norm(d, axis=-1)
+            cos_led = d[..., 1] / r
+            pattern = np.where(cos_led > 0, np.maximum(cos_led, 0) ** m_exp, 0.0)
+            cos_inc = -np.sum(nrm * d, -1) / r
+            blocked = self._blocked(obj, pos, np.broadcast_to(led, pos.shape), rot[:, None], p[:, None])
+            u = obj.sync_rng.random(r.shape)
+            lit = (cos_inc >= self._cos_fov) & ~blocked & (u >= imp.sync_drop_probability) & (pattern > 0)
+            amp = self._gain * bl.radiant_intensity_w_sr * pattern / r ** 2 * np.maximum(cos_inc, 0)
+            for s in range(obj.constellation.size):
+                m = lit[:, s]
+                out[(obj.object_id, s)] = ([], [(starts[m], widths[m], np.full(m.sum(), sigma), amp[m, s])])
+        return out
+
+    def _collect_crossings(self) -> None:
+        rows = self._crossings.pop_before(self._until)
+        if rows is not None:
+            self._taken += map(Crossing, rows["time"].tolist(), rows["object"].tolist(), rows["sensor"].tolist(),
+                               rows["axis"].tolist(), rows["angle"].tolist(), list(rows["position"]),
+                               rows["lit"].tolist())
