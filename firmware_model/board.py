@@ -1,0 +1,100 @@
+"""One tracked object's board: crystal, LPC1313, firmware and USB-serial bridge, as one object.
+
+Comparator edges in (emulated picoseconds), bytes with their arrival time at the host out.
+"""
+from __future__ import annotations
+
+from fractions import Fraction
+from typing import Sequence
+
+import numpy as np
+
+from .bridge import UsbBridge
+from .chip import MAX_SENSORS, Chip
+from .config import BoardConfig
+from .crystal import Crystal
+from .firmware import Firmware
+from .sync_spec import build_sync_spec
+
+STREAM_BOARD = 41  # this stage's random stream number (docs/architecture.md, "Units and time")
+
+
+class Board:
+    """The LPC1313 board of one tracked object, run event to event in exact PCLK cycles."""
+
+    def __init__(self, config: BoardConfig, *, sensor_count: int, device_id: int, seed: int,
+                 nominal_rotor_hz: float) -> None:
+        if not 1 <= sensor_count <= MAX_SENSORS:
+            raise ValueError(f"sensor_count = {sensor_count}: the board takes 1..{MAX_SENSORS} sensors "
+                             f"(4 timer captures + 12 GPIO pins)")
+        if not 0 <= device_id <= 0xFFFF:
+            raise ValueError(f"device_id = {device_id}: must fit the frame header's u16")
+        if not nominal_rotor_hz > 0:
+            raise ValueError(f"nominal_rotor_hz = {nominal_rotor_hz}: must be positive")
+        self.config = config
+        self.sensor_count = sensor_count
+        self.device_id = device_id
+        rng = np.random.default_rng([seed, STREAM_BOARD, device_id])
+        error_ppm = float(rng.uniform(-config.crystal_ppm, config.crystal_ppm)) if config.crystal_ppm else 0.0
+        phase = float(rng.uniform(0, 2 * np.pi))
+        jitter_seed = int(rng.integers(1, 2**32))
+        self.crystal = Crystal(config.pclk_hz, error_ppm, config.drift_ppm, config.drift_period_s, phase)
+        tick_hz = config.pclk_hz // (config.prescaler + 1)
+        self.firmware = Firmware(config, sensor_count=sensor_count, device_id=device_id,
+                                 period_ticks=round(tick_hz / nominal_rotor_hz),
+                                 rotor_rate_mhz=round(nominal_rotor_hz * 1000), spec=build_sync_spec(tick_hz))
+        self.chip = Chip(config, self.firmware, jitter_seed)
+        self.bridge = UsbBridge(config.usb_latency_timer_ms, config.usb_packet_bytes)
+        self._host_byte_ps = Fraction(10 * 10**12, config.baud)  # the bridge sends at the requested rate
+        self._host_line_free = Fraction(0)
+        self.now_ps = 0
+
+    @property
+    def crystal_ppm(self) -> float:
+        """This board's static crystal error in ppm (evaluation only)."""
+        return self.crystal.error_ppm
+
+    def crystal_hz(self, time_ps: int) -> int:
+        """The crystal's actual PCLK frequency at ``time_ps`` (evaluation only)."""
+        return self.crystal.frequency_hz(time_ps)
+
+    def tick_to_ps(self, tick: int) -> int:
+        """Emulated time of master tick ``tick`` (the 64-bit timeline of sync_tick; evaluation only)."""
+        return self.crystal.edge_ps(self.chip.start[0] + tick * self.chip.pr1)
+
+    @property
+    def handler_cycles(self) -> int:
+        """PCLK cycles the CPU has spent in interrupt handlers (entry and exit included)."""
+        return self.chip.handler_cycles
+
+    def advance(self, until_ps: int, edges: Sequence) -> list[tuple[int, bytes]]:
+        """Run the board to ``until_ps`` on this object's edges in [previous until, until_ps), time-ordered;
+        return the USB packets (arrival ps at the host, data) that reach the host before until_ps."""
+        if until_ps < self.now_ps:
+            raise ValueError(f"advance(until_ps={until_ps}): time only moves forward (now {self.now_ps})")
+        crystal, chip = self.crystal, self.chip
+        last = self.now_ps
+        for e in edges:
+            t = e.time_ps
+            if not last <= t < until_ps:
+                raise ValueError(f"edge at {t} ps is outside [{self.now_ps}, {until_ps}) or out of order")
+            if e.sensor >= self.sensor_count or e.sensor < 0:
+                raise ValueError(f"edge of sensor {e.sensor}: this board has {self.sensor_count} sensors")
+            last = t
+            chip.pin_change(e.sensor, crystal.cycle_at(t) + 1, 1 if e.rising else 0)
+        chip.run(crystal.cycle_at(until_ps - 1) + 1 if until_ps > 0 else 0)
+        self.now_ps = until_ps
+        bridge = self.bridge
+        for ends, data in chip.tx_chunks:
+            bridge.push(crystal.edges_ps(ends), data)
+        chip.tx_chunks.clear()
+        return bridge.release(until_ps)
+
+    def write(self, time_ps: int, data: bytes) -> None:
+        """Host-to-board bytes written at ``time_ps``; they reach the UART's RX after the bridge's latency."""
+        start = max(Fraction(max(time_ps, self.now_ps) + self.config.usb_out_latency_us * 10**6),
+                    self._host_line_free)
+        for i, value in enumerate(data):
+            end = start + (i + 1) * self._host_byte_ps
+            self.chip.rx_byte(self.crystal.cycle_at(int(end)) + 1, value)
+        self._host_line_free = start + len(data) * self._host_byte_ps

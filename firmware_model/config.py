@@ -1,0 +1,149 @@
+"""The `[board]` table of a rig: the LPC1313 board's clock, timing costs, UART, USB bridge and firmware options.
+
+Every key is validated here; an error names the key, the bad value and what is allowed.
+docs/firmware.md explains each parameter and where its default comes from.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+
+try:
+    from emulator.config import ConfigError
+except ImportError:  # the emulator's config module is not written yet: same contract, a ValueError
+    class ConfigError(ValueError):
+        """A config value that cannot be used; the message names the key, value and allowed range."""
+
+STREAM_MODES = ("off", "per_sweep", "per_revolution")
+
+# key: (type, low, high) — the allowed closed range of each numeric key
+_RANGES: dict[str, tuple[type, float, float]] = {
+    "pclk_hz": (int, 1_000_000, 72_000_000),
+    "prescaler": (int, 0, 65_535),
+    "crystal_ppm": (float, 0.0, 500.0),
+    "drift_ppm": (float, 0.0, 100.0),
+    "drift_period_s": (float, 1.0, 1e7),
+    "flash_wait_states": (int, 0, 3),
+    "sync_delay_cycles": (int, 0, 16),
+    "irq_jitter_cycles": (int, 0, 12),
+    "gpio_sync_cycles": (int, 0, 16),
+    "capture_read_cycles": (int, 1, 1000),
+    "capture_handler_cycles": (int, 2, 100_000),
+    "match_handler_cycles": (int, 1, 100_000),
+    "gpio_read_cycles": (int, 1, 1000),
+    "gpio_handler_cycles": (int, 2, 100_000),
+    "uart_handler_cycles": (int, 1, 100_000),
+    "main_edge_cycles": (int, 1, 1_000_000),
+    "main_frame_cycles": (int, 1, 10_000_000),
+    "main_byte_cycles": (int, 0, 100_000),
+    "timer_irq_priority": (int, 0, 7),
+    "gpio_irq_priority": (int, 0, 7),
+    "uart_irq_priority": (int, 0, 7),
+    "boot_cycles": (int, 0, 720_000_000),
+    "timer_start_gap_cycles": (int, 0, 1000),
+    "edge_buffer_entries": (int, 4, 4096),
+    "tx_buffer_bytes": (int, 128, 65_536),
+    "baud": (int, 1200, 3_000_000),
+    "usb_latency_timer_ms": (int, 1, 255),
+    "usb_packet_bytes": (int, 8, 512),
+    "usb_out_latency_us": (int, 0, 100_000),
+    "status_interval_ms": (int, 0, 65_535),
+    "lock_syncs": (int, 1, 16),
+    "unlock_misses": (int, 1, 16),
+    "sync_tolerance_us": (int, 1, 10_000),
+}
+
+
+@dataclass(frozen=True)
+class BoardConfig:
+    """One tracked object's board: LPC1313 clock and timing, UART and USB bridge, firmware options."""
+
+    pclk_hz: int = 72_000_000          # nominal crystal x PLL; the timers' and UART's PCLK
+    prescaler: int = 0                 # PR of every timer: ticks run at PCLK / (PR + 1)
+    crystal_ppm: float = 20.0          # tolerance: each board draws its error uniformly in +-crystal_ppm
+    drift_ppm: float = 1.0             # amplitude of the slow (thermal) drift on top of it
+    drift_period_s: float = 600.0      # period of that drift
+    flash_wait_states: int = 3         # FLASHCFG at 72 MHz; adds to interrupt entry (vector fetch)
+    sync_delay_cycles: int = 2         # capture input synchroniser before CR0 latches TC
+    irq_jitter_cycles: int = 3         # the current instruction finishing: 0..N extra entry cycles
+    gpio_sync_cycles: int = 2          # GPIO edge detector synchroniser
+    capture_read_cycles: int = 8       # handler cycles before it reads IR, CR0 and the pin
+    capture_handler_cycles: int = 60   # timer handler body, one capture
+    match_handler_cycles: int = 20     # extra body cycles for a match (wrap, window, status tick)
+    gpio_read_cycles: int = 10         # GPIO handler cycles before it reads MIS, the pins and CT32B0's TC
+    gpio_handler_cycles: int = 80      # GPIO handler body
+    uart_handler_cycles: int = 90      # UART handler body: refill up to 16 bytes / drain RX
+    main_edge_cycles: int = 150        # main loop: one edge from the ring into pulse/sync state
+    main_frame_cycles: int = 600       # main loop: build one frame (fixed part)
+    main_byte_cycles: int = 40         # main loop: CRC-32 + COBS + copy, per frame byte
+    timer_irq_priority: int = 1        # NVIC priorities, 0 = highest (LPC13xx has 3 bits)
+    gpio_irq_priority: int = 1
+    uart_irq_priority: int = 3
+    boot_cycles: int = 72_000          # reset to timers started
+    timer_start_gap_cycles: int = 4    # the timers start one TCR write after another
+    edge_buffer_entries: int = 64      # ring from the capture handlers to the main loop
+    tx_buffer_bytes: int = 1024        # software TX ring in front of the 16-byte UART FIFO
+    baud: int = 115_200                # requested; the fractional divider gives the actual rate
+    usb_latency_timer_ms: int = 16     # USB-serial bridge (FTDI) latency timer
+    usb_packet_bytes: int = 64         # USB bulk packet, 2 of which are the bridge's status bytes
+    usb_out_latency_us: int = 1000     # host write to the bridge's UART TX (one USB frame)
+    stream: str = "per_sweep"          # Sweep streaming at power-on: off, per_sweep, per_revolution
+    status_interval_ms: int = 1000     # Status period at power-on, 0 = off
+    lock_syncs: int = 3                # consecutive consistent syncs to lock
+    unlock_misses: int = 3             # consecutive missing syncs to unlock
+    sync_tolerance_us: int = 200       # how far from its predicted time a sync may land when locked
+    firmware_version: str = "1.0.0"
+
+    @classmethod
+    def from_table(cls, table: dict) -> BoardConfig:
+        """Validate the rig's [board] table (empty = defaults); raises ConfigError naming the bad key."""
+        if not isinstance(table, dict):
+            raise ConfigError(f"[board] must be a table, got {table!r}")
+        known = {f.name: f for f in fields(cls)}
+        values = {}
+        for key, value in table.items():
+            if key not in known:
+                raise ConfigError(f"[board] unknown key {key!r}; allowed: {', '.join(sorted(known))}")
+            values[key] = _check(key, value)
+        config = cls(**values)
+        config.uart_divider()  # raises when the baud cannot be made from this PCLK
+        return config
+
+    @property
+    def tick_hz(self) -> float:
+        """Nominal timer tick rate in Hz."""
+        return self.pclk_hz / (self.prescaler + 1)
+
+    def firmware_version_tuple(self) -> tuple[int, int, int]:
+        """firmware_version as (major, minor, patch)."""
+        return tuple(int(p) for p in self.firmware_version.split("."))
+
+    def uart_divider(self):
+        """The UART divider the firmware programs for this baud (firmware_model.uart.UartDivider)."""
+        from .uart import divider_for
+        return divider_for(self.pclk_hz, self.baud)
+
+
+def _check(key: str, value):
+    if key == "stream":
+        if value not in STREAM_MODES:
+            raise ConfigError(f"[board] stream = {value!r}: allowed {', '.join(STREAM_MODES)}")
+        return value
+    if key == "firmware_version":
+        parts = value.split(".") if isinstance(value, str) else []
+        if len(parts) != 3 or not all(p.isdigit() and int(p) < 256 for p in parts):
+            raise ConfigError(f"[board] firmware_version = {value!r}: must be 'MAJOR.MINOR.PATCH', each 0..255")
+        return value
+    kind, low, high = _RANGES[key]
+    allowed = f"[{low}, {high}]" if kind is int else f"[{low:g}, {high:g}]"
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ConfigError(f"[board] {key} = {value!r}: must be a number in {allowed}")
+    if kind is int:
+        if isinstance(value, float):
+            if not value.is_integer():
+                raise ConfigError(f"[board] {key} = {value!r}: must be an integer in {allowed}")
+            value = int(value)
+    else:
+        value = float(value)
+    if not low <= value <= high:  # NaN fails this too
+        raise ConfigError(f"[board] {key} = {value!r}: allowed range {allowed}")
+    return value

@@ -1,0 +1,77 @@
+"""Hand-made comparator edges and a quiet board for the firmware model's cycle-level tests."""
+from __future__ import annotations
+
+import dataclasses
+
+from emulator import Edge
+from firmware_model import Board, BoardConfig
+
+PCLK = 72_000_000
+BOOT = 72_000        # BoardConfig.boot_cycles: CT32B0 starts here, the others 4, 8, 12 cycles later
+US = 72              # cycles per microsecond
+PERIOD_15HZ = PCLK // 15
+
+
+def quiet_config(**changes) -> BoardConfig:
+    """An exact 72 MHz crystal and no entry jitter, so every cycle can be worked out by hand."""
+    return dataclasses.replace(BoardConfig(), crystal_ppm=0.0, drift_ppm=0.0, irq_jitter_cycles=0, **changes)
+
+
+def ps(cycle: int) -> int:
+    """The earliest time whose PCLK count (edges in (0, t]) is ``cycle`` at exactly 72 MHz."""
+    return -(-cycle * 10**12 // PCLK)
+
+
+def latch(cycle: int, config: BoardConfig | None = None) -> int:
+    """The cycle at which an edge at ps(cycle) is latched: next PCLK edge, then the synchroniser."""
+    return cycle + 1 + (config or quiet_config()).sync_delay_cycles
+
+
+def board(config: BoardConfig | None = None, sensors: int = 4, rotor_hz: float = 15.0) -> Board:
+    """A board on the quiet config."""
+    return Board(config or quiet_config(), sensor_count=sensors, device_id=0, seed=1, nominal_rotor_hz=rotor_hz)
+
+
+def pulse(start: int, width: int, sensors) -> list[tuple[int, int, bool]]:
+    """A pulse of ``width`` cycles from cycle ``start`` on each of ``sensors``: (cycle, sensor, rising)."""
+    return [(start, s, True) for s in sensors] + [(start + width, s, False) for s in sensors]
+
+
+def sync_pair(start: int, axis: int, sensors, bit: int = 0, station: int = 0) -> list:
+    """The base station's P1, P2 pair (emulator/sync.py) beginning at cycle ``start``."""
+    from emulator import sync
+    w1 = round(sync.P1_WIDTH_S[axis] * PCLK)
+    gap = round(sync.STATION_SPACING_S[station] * PCLK)
+    w2 = round(sync.P2_WIDTH_S[bit] * PCLK)
+    return pulse(start, w1, sensors) + pulse(start + gap, w2, sensors)
+
+
+def to_edges(items, object_id: int = 0) -> list[Edge]:
+    """Sorted Edges from (cycle, sensor, rising) tuples."""
+    return [Edge(ps(c), object_id, s, r) for c, s, r in sorted(items)]
+
+
+def run(b: Board, items, until_cycle: int, step_cycles: int = 720_000) -> list[tuple[int, bytes]]:
+    """Feed the edges in advance() steps of ``step_cycles`` up to ``until_cycle``; all USB packets."""
+    edges = to_edges(items)
+    out, i, now = [], 0, b.now_ps
+    target = ps(until_cycle)
+    while now < target:
+        now = min(target, now + ps(step_cycles))
+        chunk = []
+        while i < len(edges) and edges[i].time_ps < now:
+            chunk.append(edges[i])
+            i += 1
+        out += b.advance(now, chunk)
+    return out
+
+
+def messages(packets) -> list:
+    """Decode the board's USB packets; asserts that no frame was damaged."""
+    from protocol import Decoder, DecodeError
+    dec = Decoder()
+    out = []
+    for _, data in packets:
+        out += dec.feed(data)
+    assert not [m for m in out if isinstance(m, DecodeError)], out
+    return out
