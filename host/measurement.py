@@ -1,0 +1,177 @@
+"""From Sweep ticks to sweep-plane angles, and the plane model every angle stands for.
+
+Each measured angle says: the sensor lies on one known plane, the fan of that rotor at that
+angle. Ideal base station: the azimuth fan at angle φ is the plane through the z axis with normal
+(-sin φ, cos φ, 0), so tan φ = y/x; the elevation fan is the plane through the x axis with normal
+(0, cos φ, -sin φ), so tan φ = y/z. A real base station adds, per rotor k (R1 = azimuth, R2 =
+elevation): its axis displaced to pass through ``offset_rk``; its fan turned by ``tilt[k]``
+right-handedly about the fan's central ray u(φ), which turns the normal towards u × n0,
+
+    n_k(φ) = cos(tilt_k) · n0_k(φ) + sin(tilt_k) · a_k,   a_1 = u × n0 = z, a_2 = u × n0 = −x,
+    plane:  n_k(φ) · (p − o_k) = 0;
+
+and a phase offset: the board measures φ_measured = φ_plane + phase[k] (sync not exactly at 0).
+The emulator's base-station geometry must follow the same definitions (docs/host.md).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from protocol.messages import PulseFlags, Sweep
+
+# One timer tick at 72 MHz with 15 Hz rotors, in radians: the paper's measurement resolution.
+ANGLE_RESOLUTION = 2.0 * math.pi * 15.0 / 72e6
+
+TIMINGS = ("centre", "rising")
+
+
+def _vec3(value, name: str) -> tuple[float, float, float]:
+    try:
+        out = tuple(float(v) for v in value)
+    except TypeError:
+        raise ValueError(f"Calibration.{name} = {value!r}: must be 3 numbers (metres)") from None
+    if len(out) != 3 or not all(math.isfinite(v) for v in out):
+        raise ValueError(f"Calibration.{name} = {value!r}: must be 3 finite numbers (metres)")
+    return out
+
+
+def _pair(value, name: str, limit: float) -> tuple[float, float]:
+    try:
+        out = tuple(float(v) for v in value)
+    except TypeError:
+        raise ValueError(f"Calibration.{name} = {value!r}: must be 2 numbers (radians)") from None
+    if len(out) != 2 or not all(math.isfinite(v) and abs(v) < limit for v in out):
+        raise ValueError(f"Calibration.{name} = {value!r}: must be 2 finite numbers in radians, "
+                         f"|value| < {limit:g}")
+    return out
+
+
+@dataclass(frozen=True)
+class Calibration:
+    """Base-station calibration; the defaults (all zero) are the ideal base station.
+
+    offset_r1, offset_r2: a point on each rotor's axis, metres, base frame (R1 azimuth, R2 elevation).
+    tilt: (azimuth fan, elevation fan) right-handed turn about the fan's central ray, radians.
+    phase: (azimuth, elevation) offset added to the true plane angle by the sync timing, radians.
+    """
+
+    offset_r1: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    offset_r2: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    tilt: tuple[float, float] = (0.0, 0.0)
+    phase: tuple[float, float] = (0.0, 0.0)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "offset_r1", _vec3(self.offset_r1, "offset_r1"))
+        object.__setattr__(self, "offset_r2", _vec3(self.offset_r2, "offset_r2"))
+        object.__setattr__(self, "tilt", _pair(self.tilt, "tilt", 0.5))
+        object.__setattr__(self, "phase", _pair(self.phase, "phase", math.pi))
+
+    @property
+    def is_ideal(self) -> bool:
+        """True when every parameter is zero."""
+        return not any(self.offset_r1 + self.offset_r2 + self.tilt + self.phase)
+
+    def offset(self, axis: int) -> np.ndarray:
+        """The point on rotor ``axis``'s rotation axis (3,), metres."""
+        return np.array(self.offset_r1 if axis == 0 else self.offset_r2)
+
+
+IDEAL = Calibration()
+
+
+def _check_axis(axis: int) -> int:
+    if axis not in (0, 1):
+        raise ValueError(f"axis is {axis!r}; allowed 0 (azimuth) or 1 (elevation)")
+    return int(axis)
+
+
+def sweep_ticks(sweep: Sweep, *, timing: str = "centre") -> np.ndarray:
+    """Each sensor's crossing time in ticks after the sync (N,), float, NaN where not usable."""
+    if timing not in TIMINGS:
+        raise ValueError(f"timing is {timing!r}; allowed: {', '.join(TIMINGS)}")
+    out = np.full(len(sweep.pulses), np.nan)
+    for i, pulse in enumerate(sweep.pulses):
+        if not pulse.flags & PulseFlags.SEEN:
+            continue
+        if timing == "rising":
+            out[i] = pulse.rise
+        elif not pulse.flags & PulseFlags.NO_FALL:
+            # The rising edge moves with pulse amplitude (range, incidence), the centre does not.
+            # Without a falling edge there is no centre; a rising edge would be biased by half a
+            # pulse width (about 1 mrad at 1 m), far beyond the noise, so the sensor is dropped.
+            out[i] = 0.5 * (pulse.rise + pulse.fall)
+    return out
+
+
+def sweep_angles(sweep: Sweep, *, timing: str = "centre") -> np.ndarray:
+    """Measured sweep angles (N,) in radians, 2π · ticks / period_ticks; NaN where not seen.
+
+    These are the board's raw angles: Calibration.phase is applied by the plane model, not here.
+    """
+    if sweep.period_ticks <= 0:
+        raise ValueError(f"Sweep {sweep.sweep_index}: period_ticks is {sweep.period_ticks}; must be > 0")
+    return sweep_ticks(sweep, timing=timing) * (2.0 * math.pi / sweep.period_ticks)
+
+
+def sweep_times(sweep: Sweep, tick_hz: float, *, timing: str = "centre") -> np.ndarray:
+    """When each sensor was crossed (N,), seconds on the board's clock: (sync_tick + ticks) / tick_hz."""
+    if not tick_hz > 0:
+        raise ValueError(f"tick_hz is {tick_hz!r}; must be > 0")
+    return (sweep.sync_tick + sweep_ticks(sweep, timing=timing)) / tick_hz
+
+
+def plane(axis: int, angle: float, calibration: Calibration = IDEAL) -> tuple[np.ndarray, float]:
+    """The fan plane of rotor ``axis`` at measured ``angle``: (unit normal (3,), offset), n · p = offset."""
+    axis = _check_axis(axis)
+    phi = angle - calibration.phase[axis]
+    c, s = math.cos(phi), math.sin(phi)
+    if axis == 0:
+        n0, a = np.array([-s, c, 0.0]), np.array([0.0, 0.0, 1.0])
+    else:
+        n0, a = np.array([0.0, c, -s]), np.array([-1.0, 0.0, 0.0])
+    t = calibration.tilt[axis]
+    n = math.cos(t) * n0 + math.sin(t) * a
+    return n, float(n @ calibration.offset(axis))
+
+
+def predict_angles(points: np.ndarray, axis: int, calibration: Calibration = IDEAL,
+                   *, gradient: bool = False):
+    """Measured angle (…,) that rotor ``axis`` gives for base-frame points (…, 3); with gradient=True
+    also d angle / d point (…, 3).
+
+    angle = atan2(b, a) ± asin(c · tan(tilt) / hypot(a, b)) + phase, with (a, b, c) the point
+    relative to the rotor axis: (x, y, z) and + for azimuth, (z, y, x) and − for elevation.
+    """
+    axis = _check_axis(axis)
+    q = np.asarray(points, float) - calibration.offset(axis)
+    if axis == 0:
+        a, b, c = q[..., 0], q[..., 1], q[..., 2]
+    else:
+        a, b, c = q[..., 2], q[..., 1], q[..., 0]
+    rho2 = a * a + b * b
+    angle = np.arctan2(b, a) + calibration.phase[axis]
+    t = math.tan(calibration.tilt[axis]) * (1.0 if axis == 0 else -1.0)   # a_2 = −x
+    if t == 0.0:
+        if not gradient:
+            return angle
+        ga, gb, gc = -b / rho2, a / rho2, np.zeros_like(a)
+    else:
+        rho = np.sqrt(rho2)
+        w = c * t / rho
+        angle = angle + np.arcsin(w)
+        if not gradient:
+            return angle
+        k = 1.0 / np.sqrt(1.0 - w * w)
+        ga = -b / rho2 - w * k * a / rho2
+        gb = a / rho2 - w * k * b / rho2
+        gc = t * k / rho
+    g = np.stack([ga, gb, gc] if axis == 0 else [gc, gb, ga], axis=-1)
+    return angle, g
+
+
+def wrap(angle):
+    """Angle difference wrapped into [-π, π)."""
+    return (np.asarray(angle) + math.pi) % (2.0 * math.pi) - math.pi
