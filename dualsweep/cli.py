@@ -8,12 +8,21 @@ import sys
 # Each module has register(subparsers), adding subcommands whose handler is set with set_defaults(func=...).
 # A handler takes the parsed args and returns the exit code.
 COMMAND_MODULES = (
+    "dualsweep.run_cli",
+    "dualsweep.experiments.cli",
+    "emulator.cli",
+    "firmware_model.cli",
+    "host.cli",
+    "host.conformance",
 )
 
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser with every registered subcommand."""
-    parser = argparse.ArgumentParser(prog="dualsweep", description=__doc__.split(":")[0] + ".")
+    parser = argparse.ArgumentParser(
+        prog="dualsweep",
+        description="Emulate a rotary-laser tracking rig (base station, optics, LPC1313 board) "
+                    "and track its objects, or a real board on a serial port.")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in COMMAND_MODULES:
         importlib.import_module(name).register(sub)

@@ -89,3 +89,39 @@ def rig_from_table(table: dict, source: str = "rig", seed: int | None = None) ->
     except ValueError as exc:  # each package's ConfigError is a ValueError
         raise RigError(f"{source}: {exc}") from None
     return Rig(file_seed if seed is None else seed, world, board, host, source)
+
+
+def with_object_count(rig: Rig, count: int, spacing_m: float = 0.25) -> Rig:
+    """The rig with ``count`` objects: copies of its own, each shifted on a grid in the x–z plane."""
+    import dataclasses
+    import math
+
+    if not rig.world.objects:
+        raise RigError(f"{rig.source}: has no [[objects]] to copy")
+    side = math.ceil(math.sqrt(count))
+    objects = []
+    for i in range(count):
+        template = rig.world.objects[i % len(rig.world.objects)]
+        copy = i // len(rig.world.objects)
+        # Copy 0 keeps its place; the others fill a grid centred on it, spacing_m apart.
+        col, row = copy % side, copy // side
+        offset = ((col - (side - 1) / 2) * spacing_m, 0.0, (row - (side - 1) / 2) * spacing_m) if copy else (0.0,) * 3
+        trajectory = _shifted(template.trajectory, offset)
+        objects.append(dataclasses.replace(template, trajectory=trajectory))
+    return dataclasses.replace(rig, world=dataclasses.replace(rig.world, objects=tuple(objects)))
+
+
+def _shifted(trajectory, offset):
+    import dataclasses
+
+    def add(p):
+        return tuple(a + b for a, b in zip(p, offset))
+
+    fields = {f.name for f in dataclasses.fields(trajectory)}
+    if "position_m" in fields:
+        return dataclasses.replace(trajectory, position_m=add(trajectory.position_m))
+    if "center_m" in fields:
+        return dataclasses.replace(trajectory, center_m=add(trajectory.center_m))
+    if "positions_m" in fields:
+        return dataclasses.replace(trajectory, positions_m=tuple(add(p) for p in trajectory.positions_m))
+    raise RigError(f"cannot copy an object whose trajectory is a {type(trajectory).__name__}")

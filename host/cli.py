@@ -34,6 +34,9 @@ def register(subparsers) -> None:
     track.add_argument("--baud", type=int, default=115200, help="line rate (default 115200)")
     track.add_argument("--record", metavar="RAW", help="record the raw byte stream to this file (for replay)")
     track.add_argument("--duration", type=float, metavar="S", help="stop after S seconds (default: until Ctrl-C)")
+    track.add_argument("--view", action="store_true", help="serve the live 3D view on 127.0.0.1")
+    track.add_argument("--view-port", type=int, default=8765, metavar="N",
+                       help="port of the live view (default 8765; 0 picks a free one)")
     _common(track)
     track.set_defaults(func=track_command)
 
@@ -162,12 +165,23 @@ class _Session:
         self.warned_no_data = False
         self.warned_baud = False
         self.fatal = ""
+        self.view = None  # a host.view.ViewServer, when --view
+        self.view_ids: set[int] = set()
+        self.view_constellation = None
 
     def data(self, data: bytes, time_ns: int) -> None:
         """Bytes that arrived at time_ns."""
         if self.recorder is not None:
             self.recorder.rx(data, time_ns)
-        self.writer.write(self.pipeline.feed(data, time_ns / 1e9))
+        poses = self.pipeline.feed(data, time_ns / 1e9)
+        self.writer.write(poses)
+        if self.view is not None and poses:
+            ids = {p.object_id for p in poses}
+            if not ids <= self.view_ids:  # a board the scene does not show yet: add it
+                from .view import scene_for
+                self.view_ids |= ids
+                self.view.set_scene(scene_for({i: self.view_constellation for i in sorted(self.view_ids)}))
+            self.view.publish([view_pose(p) for p in poses])
         self.report_events()
         if self.link is not None:
             for command in self.pipeline.pending_commands():
@@ -273,6 +287,26 @@ def _summary(pipeline: HostPipeline, link: SerialLink | None, writer: PoseWriter
     return "\n".join(lines)
 
 
+def view_pose(p) -> dict:
+    """A pipeline PoseOutput as the live view takes it."""
+    e = p.estimate
+    return {"id": p.object_id, "time_s": p.time_s, "position": [float(v) for v in e.position],
+            "quaternion": [float(v) for v in e.quaternion], "seen": list(p.seen)}
+
+
+def start_view(port: int, constellations: dict):
+    """Serve the live view on 127.0.0.1:port for these {object id: Constellation}; prints its address."""
+    from .view import ViewPortInUseError, ViewServer, scene_for
+
+    try:
+        view = ViewServer(port=port).start()
+    except ViewPortInUseError as exc:
+        raise SystemExit(f"dualsweep: {exc}") from None
+    print(f"live view: {view.url}", file=sys.stderr)
+    view.set_scene(scene_for(constellations))
+    return view
+
+
 def _load_constellation(name: str) -> Constellation:
     return Constellation.load(name)
 
@@ -307,6 +341,9 @@ def track_command(args) -> int:
             return _fail(f"cannot write {exc.filename}: {exc.strerror}")
         pipeline = HostPipeline(constellation, config)
         session = _Session(pipeline, writer, console, recorder, link)
+        if args.view:
+            session.view = start_view(args.view_port, {})
+            session.view_constellation = constellation
         console.say(f"tracking {args.port} at {args.baud} baud with constellation {constellation.name!r} "
                     f"({constellation.size} sensors); Ctrl-C to stop")
         start = time.monotonic()
@@ -331,6 +368,8 @@ def track_command(args) -> int:
                 recorder.close()
             writer.close()
             console.done()
+            if session.view is not None:
+                session.view.stop()
             print(_summary(pipeline, link, writer, time.monotonic() - start, files), file=sys.stderr)
     return 2 if session.fatal else 0
 

@@ -14,13 +14,16 @@ class HostConfig:
     filter: bool = True           # track with the Kalman filter; False: independent per-revolution solves
     gate_sigma: float = 5.0       # filter outlier gate: reject sweeps whose innovation exceeds this (sigma)
     info_timeout_s: float = 2.0   # arrival time to wait for DeviceInfo before assuming 72 MHz, PR = 0
+    # The angle noise the filter expects (rad, one sigma); the default is the paper's measured 400 x
+    # 1.309 urad. Too small and good angles are gated as outliers; too large and the filter smooths less.
+    angle_sigma_rad: float = 400 * 2 * 3.141592653589793 * 15.0 / 72e6
 
     def __post_init__(self) -> None:
         if self.timing not in TIMINGS:
             raise ValueError(f"host.timing = {self.timing!r}: allowed {', '.join(map(repr, TIMINGS))}")
         if not isinstance(self.filter, bool):
             raise ValueError(f"host.filter = {self.filter!r}: allowed true or false")
-        for name, low in (("gate_sigma", 1.0), ("info_timeout_s", 0.0)):
+        for name, low in (("gate_sigma", 1.0), ("info_timeout_s", 0.0), ("angle_sigma_rad", 1e-9)):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not low <= value < 1e9:
                 raise ValueError(f"host.{name} = {value!r}: allowed a number >= {low:g}")

@@ -166,7 +166,8 @@ class HostPipeline:
     def _new_tracker(self, constellation: Constellation):
         if not self.config.filter:
             return RevolutionSolver(constellation, calibration=self.calibration)
-        return PoseTracker(constellation, calibration=self.calibration, gate=self.config.gate_sigma)
+        return PoseTracker(constellation, calibration=self.calibration, gate=self.config.gate_sigma,
+                           sigma=self.config.angle_sigma_rad)
 
     def _event(self, level: str, code: str, device: int | None, message: str, once_key=None) -> None:
         if once_key is not None:
@@ -336,7 +337,7 @@ class HostPipeline:
         self.stats.sweeps_used += 1
         if estimate is not None:
             out.append(PoseOutput(dev.id, estimate.time_s, arrival_s, sweep.seq, sweep.sweep_index,
-                                  sweep.axis, estimate))
+                                  sweep.axis, estimate, tuple(p.seen for p in sweep.pulses)))
             self.stats.poses += 1
             self.stats.last_residual = float(estimate.rms_residual)
 

@@ -1,0 +1,152 @@
+"""Scoring a run against the world's ground truth: pose errors and end-to-end latency.
+
+Only this module reads ground truth; the firmware and the host never do. Board time is mapped back
+to emulated time through the board's own crystal (``Board.tick_to_ps``), as an ideal observer would.
+"""
+from __future__ import annotations
+
+import bisect
+import math
+from collections import defaultdict
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class PoseRecord:
+    """One host pose next to the truth at the same instant."""
+
+    time_s: float            # emulated time the pose refers to
+    object_id: int
+    position: tuple[float, float, float]
+    quaternion: tuple[float, float, float, float]
+    true_position: tuple[float, float, float]
+    true_quaternion: tuple[float, float, float, float]
+    position_error_m: float
+    orientation_error_rad: float
+    range_m: float
+    ambiguous: bool
+    flags: int
+    latency_s: float         # first sensor crossing of the sweep → its bytes at the host
+    seen: tuple[bool, ...] = ()  # per sensor: it saw the laser in that sweep
+
+
+@dataclass(frozen=True)
+class RunSummary:
+    """What `dualsweep run` ends with; every key but the wall-clock ones is a function of the seed."""
+
+    duration_s: float
+    objects: int
+    frames_ok: int
+    frames_bad: int
+    poses: int
+    pose_rate_hz: float
+    position_rmse_m: float
+    position_max_m: float
+    orientation_rmse_rad: float
+    ambiguous_fraction: float
+    latency_p50_s: float
+    latency_p99_s: float
+    latency_stages_s: dict
+    seed: int
+    realtime_factor: float        # wall clock: differs from machine to machine
+    host_processing_p50_s: float  # wall clock: measured on this machine
+
+    def as_dict(self) -> dict:
+        """Plain dict for JSON."""
+        return asdict(self)
+
+
+def rotation_to_quaternion(R: np.ndarray) -> tuple[float, float, float, float]:
+    """Unit quaternion (w, x, y, z), w >= 0, of a rotation matrix."""
+    w = math.sqrt(max(0.0, 1.0 + R[0, 0] + R[1, 1] + R[2, 2])) / 2
+    x = math.copysign(math.sqrt(max(0.0, 1.0 + R[0, 0] - R[1, 1] - R[2, 2])) / 2, R[2, 1] - R[1, 2])
+    y = math.copysign(math.sqrt(max(0.0, 1.0 - R[0, 0] + R[1, 1] - R[2, 2])) / 2, R[0, 2] - R[2, 0])
+    z = math.copysign(math.sqrt(max(0.0, 1.0 - R[0, 0] - R[1, 1] + R[2, 2])) / 2, R[1, 0] - R[0, 1])
+    q = np.array([w, x, y, z])
+    q /= np.linalg.norm(q)
+    return tuple(float(v) for v in q)
+
+
+def rotation_angle(Ra: np.ndarray, Rb: np.ndarray) -> float:
+    """Angle in radians of the rotation between two rotation matrices."""
+    c = (np.trace(Ra.T @ Rb) - 1.0) / 2.0
+    return float(math.acos(min(1.0, max(-1.0, c))))
+
+
+class Evaluator:
+    """Collects the host's poses and the world's crossings, and scores them."""
+
+    def __init__(self, world, boards) -> None:
+        self.world = world
+        self.boards = boards
+        self.records: list[PoseRecord] = []
+        self.host_seconds: list[float] = []
+        self._crossings: dict[tuple[int, int], list[int]] = defaultdict(list)  # (object, axis) → sorted ps
+        self.last_error_m = math.nan
+
+    @property
+    def pose_count(self) -> int:
+        """Poses scored so far."""
+        return len(self.records)
+
+    def add_crossings(self, crossings) -> None:
+        """Remember the true laser crossing times, for latency."""
+        for c in crossings:
+            self._crossings[(c.object_id, c.axis)].append(c.time_ps)
+
+    def add_pose(self, output, arrival_ps: int, host_s: float, tick_hz: float) -> PoseRecord:
+        """Score one pose output of the host pipeline against the truth at its own instant."""
+        est = output.estimate
+        board = self.boards[output.object_id]
+        t_ps = board.tick_to_ps(int(round(est.time_s * tick_hz)))
+        R_true, p_true = self.world.pose_at(output.object_id, t_ps)
+        p_est = np.asarray(est.position, float)
+        R_est = np.asarray(est.rotation, float)
+        # The sweep's sensors are crossed within a few milliseconds of each other; an eighth of a
+        # revolution around the estimate's time holds them and no other sweep's.
+        window = self.world.rotor_period_ps // 8
+        times = self._crossings[(output.object_id, output.axis)]
+        first = bisect.bisect_left(times, t_ps - window)
+        if first < len(times) and times[first] > t_ps + window:
+            first = len(times)
+        # Up to the bytes reaching the host: emulated, so reproducible; the host's own (wall-clock)
+        # processing is kept apart in host_seconds.
+        latency = (arrival_ps - times[first]) * 1e-12 if first < len(times) else math.nan
+        record = PoseRecord(
+            time_s=t_ps * 1e-12, object_id=output.object_id,
+            position=tuple(float(v) for v in p_est), quaternion=tuple(float(v) for v in est.quaternion),
+            true_position=tuple(float(v) for v in p_true), true_quaternion=rotation_to_quaternion(R_true),
+            position_error_m=float(np.linalg.norm(p_est - p_true)),
+            orientation_error_rad=rotation_angle(R_est, R_true),
+            range_m=float(np.linalg.norm(p_true)), ambiguous=bool(est.ambiguous), flags=int(est.flags),
+            latency_s=latency, seen=tuple(output.seen))
+        self.records.append(record)
+        self.host_seconds.append(host_s)
+        self.last_error_m = record.position_error_m
+        return record
+
+    def summary(self, duration_s: float, wall_s: float, pipelines, seed: int, stages: dict) -> RunSummary:
+        """The run's figures."""
+        err = np.array([r.position_error_m for r in self.records])
+        rot = np.array([r.orientation_error_rad for r in self.records])
+        lat = np.array([r.latency_s for r in self.records if not math.isnan(r.latency_s)])
+        n = len(self.records)
+
+        def rms(a):
+            return float(np.sqrt(np.mean(a ** 2))) if len(a) else math.nan
+
+        return RunSummary(
+            duration_s=duration_s, objects=len(self.boards),
+            frames_ok=sum(p.stats.frames_ok for p in pipelines),
+            frames_bad=sum(p.stats.frames_bad for p in pipelines),
+            poses=n, pose_rate_hz=n / duration_s / max(1, len(self.boards)),
+            position_rmse_m=rms(err), position_max_m=float(err.max()) if n else math.nan,
+            orientation_rmse_rad=rms(rot),
+            ambiguous_fraction=float(np.mean([r.ambiguous for r in self.records])) if n else math.nan,
+            latency_p50_s=float(np.percentile(lat, 50)) if len(lat) else math.nan,
+            latency_p99_s=float(np.percentile(lat, 99)) if len(lat) else math.nan,
+            latency_stages_s=stages, seed=seed,
+            realtime_factor=duration_s / wall_s if wall_s > 0 else math.inf,
+            host_processing_p50_s=float(np.median(self.host_seconds)) if self.host_seconds else math.nan)

@@ -1,0 +1,156 @@
+"""`dualsweep run`: the emulated rig end to end, with a live line and a summary."""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+
+from .rig import RigError, load_rig
+
+
+def register(sub) -> None:
+    """Add the `run` subcommand."""
+    p = sub.add_parser("run", help="run the emulated rig end to end: world → firmware → bytes → host → poses",
+                       description="Run the emulated rig end to end through the real byte stream and the "
+                                   "same host code that serves real boards; ends with a summary against "
+                                   "ground truth. With no arguments: the paper preset for 10 s.")
+    source = p.add_mutually_exclusive_group()
+    source.add_argument("--preset", default=None, help="a shipped rig preset (default: paper)")
+    source.add_argument("--config", type=Path, help="a rig TOML file (see `dualsweep config`)")
+    p.add_argument("--duration", type=float, default=10.0, metavar="S", help="emulated seconds (default 10)")
+    p.add_argument("--seed", type=int, default=None, help="override the rig's seed")
+    p.add_argument("--objects", type=int, default=None, metavar="K",
+                   help="track K objects (copies of the rig's objects, spread apart)")
+    p.add_argument("--realtime", action="store_true", help="pace the run to the wall clock")
+    p.add_argument("--pty", action="store_true",
+                   help="send each board's bytes through a real pseudo-terminal to the host (paced to the wall clock)")
+    p.add_argument("--json", action="store_true", help="print only the summary, as one JSON object")
+    p.add_argument("--out", type=Path, metavar="DIR", help="write poses.csv, summary.json and PNG plots here")
+    p.add_argument("--view", action="store_true", help="serve the live 3D view on 127.0.0.1")
+    p.add_argument("--view-port", type=int, default=8765, metavar="N", help="port of the live view (default 8765)")
+    p.set_defaults(func=run_command)
+
+
+def run_command(args: argparse.Namespace) -> int:
+    """Handler of `dualsweep run`."""
+    from .run import RigRun, RunOptions
+
+    if not args.duration > 0 or not math.isfinite(args.duration):
+        print(f"dualsweep run: --duration {args.duration}: must be a positive number of seconds", file=sys.stderr)
+        return 2
+    if args.objects is not None and not 1 <= args.objects <= 1000:
+        print(f"dualsweep run: --objects {args.objects}: allowed 1 to 1000", file=sys.stderr)
+        return 2
+    try:
+        rig = load_rig(path=args.config, preset=None if args.config else (args.preset or "paper"), seed=args.seed)
+        if args.objects is not None:
+            from .rig import with_object_count
+            rig = with_object_count(rig, args.objects)
+    except RigError as exc:
+        print(f"dualsweep run: {exc}", file=sys.stderr)
+        return 2
+    runner = RigRun(rig, RunOptions(duration_s=args.duration, realtime=args.realtime, pty=args.pty))
+    view = _start_view(runner, args.view_port) if args.view else None
+    live = None if args.json else LiveLine(sys.stderr)
+    try:
+        summary = runner.run(live.update if live else None)
+    except KeyboardInterrupt:
+        summary = runner.summary()
+        if live:
+            live.finish()
+        print("interrupted: summary of what ran so far", file=sys.stderr)
+    finally:
+        runner.close()
+        if view is not None:
+            view.stop()
+    if live:
+        live.finish()
+    if args.out:
+        from .report import write_outputs
+        write_outputs(args.out, runner, summary)
+    if args.json:
+        print(json.dumps(summary.as_dict(), sort_keys=True))
+    else:
+        print(format_summary(summary, rig.source))
+        if args.out:
+            print(f"wrote {args.out}/poses.csv, summary.json and plots")
+    return 0
+
+
+def _start_view(runner, port: int):
+    from host.view import ViewPortInUseError, ViewServer, scene_for
+
+    try:
+        view = ViewServer(port=port).start()
+    except ViewPortInUseError as exc:
+        raise SystemExit(f"dualsweep run: {exc}") from None
+    print(f"live view: {view.url}", file=sys.stderr)
+    view.set_scene(scene_for({o.object_id: o.constellation for o in runner.world.objects}))
+    runner.listeners.append(lambda records: _publish(view, runner, records))
+    return view
+
+
+def _publish(view, runner, records) -> None:
+    if records:
+        view.publish([{"id": r.object_id, "time_s": r.time_s, "position": r.position, "quaternion": r.quaternion,
+                       "seen": r.seen, "truth": {"position": r.true_position, "quaternion": r.true_quaternion}}
+                      for r in records])
+    view.set_stats(runner.live_stats())
+
+
+class LiveLine:
+    """A progress bar and a one-line status, redrawn in place on a terminal, a line a second otherwise."""
+
+    def __init__(self, stream) -> None:
+        self.stream = stream
+        self.tty = stream.isatty()
+        self._last_wall = -1.0
+        self._drawn = False
+
+    def update(self, p) -> None:
+        """Show the progress ``p`` (a run.Progress)."""
+        if not self.tty and p.wall_s - self._last_wall < 1.0 and p.emulated_s < p.duration_s:
+            return
+        self._last_wall = p.wall_s
+        frac = min(1.0, p.emulated_s / p.duration_s)
+        bar = "#" * int(frac * 24) + "-" * (24 - int(frac * 24))
+        err = "—" if math.isnan(p.last_error_m) else f"{p.last_error_m * 1e3:.2f} mm"
+        line = (f"[{bar}] {p.emulated_s:6.2f}/{p.duration_s:g} s  poses {p.poses}  frames {p.frames_ok} ok "
+                f"{p.frames_bad} bad  error {err}  {p.emulated_s / max(p.wall_s, 1e-9):.0f}x real time")
+        if self.tty:
+            self.stream.write("\r" + line + "\x1b[K")
+        else:
+            self.stream.write(line + "\n")
+        self.stream.flush()
+        self._drawn = True
+
+    def finish(self) -> None:
+        """End the live line."""
+        if self.tty and self._drawn:
+            self.stream.write("\n")
+            self.stream.flush()
+        self._drawn = False
+
+
+def format_summary(s, source: str) -> str:
+    """The human-readable summary (millimetres and degrees for display)."""
+    def mm(v):
+        return "—" if math.isnan(v) else f"{v * 1e3:.3f} mm"
+
+    def ms(v):
+        return "—" if math.isnan(v) else f"{v * 1e3:.2f} ms"
+
+    stages = ", ".join(f"{k} {ms(v)}" for k, v in s.latency_stages_s.items())
+    return "\n".join([
+        f"dualsweep run: {source}, seed {s.seed}, {s.objects} object(s), {s.duration_s:g} s emulated",
+        f"  frames        {s.frames_ok} ok, {s.frames_bad} bad",
+        f"  poses         {s.poses} ({s.pose_rate_hz:.1f} Hz per object), ambiguous {s.ambiguous_fraction:.1%}",
+        f"  position      RMSE {mm(s.position_rmse_m)}, max {mm(s.position_max_m)}",
+        f"  orientation   RMSE {math.degrees(s.orientation_rmse_rad):.4f}°",
+        f"  latency       p50 {ms(s.latency_p50_s)}, p99 {ms(s.latency_p99_s)} (crossing → bytes at host)",
+        f"    stages (p50) {stages}",
+        f"  host          {ms(s.host_processing_p50_s)} per chunk (p50, this machine)",
+        f"  speed         {s.realtime_factor:.0f}x real time",
+    ])
