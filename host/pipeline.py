@@ -40,6 +40,7 @@ class PoseOutput:
     sweep_index: int
     axis: int           # the axis of that sweep (protocol.Axis)
     estimate: PoseEstimate
+    seen: tuple[bool, ...] = ()  # per sensor: it saw the laser in that sweep
 
 
 @dataclass(frozen=True, slots=True)
