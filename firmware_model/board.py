@@ -1,9 +1,12 @@
 """One tracked object's board: crystal, LPC1313, firmware and USB-serial bridge, as one object.
 
-Comparator edges in (emulated picoseconds), bytes with their arrival time at the host out.
+Comparator edges in (emulated picoseconds), bytes with their arrival time at the host out; optionally
+(evaluation only) a trace of when each frame passed each stage on the way.
 """
 from __future__ import annotations
 
+from collections import deque
+from dataclasses import dataclass
 from fractions import Fraction
 from typing import Sequence
 
@@ -19,11 +22,24 @@ from .sync_spec import build_sync_spec
 STREAM_BOARD = 41  # this stage's random stream number (docs/architecture.md, "Units and time")
 
 
+@dataclass(frozen=True)
+class FrameTrace:
+    """When one frame the firmware sent passed each stage, in emulated ps (docs/firmware.md, "Frame trace")."""
+
+    seq: int
+    type: int                    # protocol.MessageType
+    window_close_ps: int | None  # Sweep: the end of its sweep window (the MR1 match); None for other types
+    queued_ps: int               # the frame entered the TX ring (end of the main-loop pass that built it)
+    first_byte_start_ps: int     # start bit of its first byte on the UART line
+    last_byte_end_ps: int        # stop bit of its last byte on the UART line
+    delivered_ps: int            # the USB packet holding its last byte reached the host
+
+
 class Board:
     """The LPC1313 board of one tracked object, run event to event in exact PCLK cycles."""
 
     def __init__(self, config: BoardConfig, *, sensor_count: int, device_id: int, seed: int,
-                 nominal_rotor_hz: float) -> None:
+                 nominal_rotor_hz: float, trace: bool = False) -> None:
         if not 1 <= sensor_count <= MAX_SENSORS:
             raise ValueError(f"sensor_count = {sensor_count}: the board takes 1..{MAX_SENSORS} sensors "
                              f"(4 timer captures + 12 GPIO pins)")
@@ -48,6 +64,13 @@ class Board:
         self._host_byte_ps = Fraction(10 * 10**12, config.baud)  # the bridge sends at the requested rate
         self._host_line_free = Fraction(0)
         self.now_ps = 0
+        # frame trace: records waiting for their bytes on the line or at the host, and finished ones
+        self._open: deque[list] = deque()
+        self._done: list[FrameTrace] | None = None
+        self._line_bytes = self._host_bytes = 0
+        if trace:
+            self._done = []
+            self.firmware.trace = []
 
     @property
     def crystal_ppm(self) -> float:
@@ -85,10 +108,57 @@ class Board:
         chip.run(crystal.cycle_at(until_ps - 1) + 1 if until_ps > 0 else 0)
         self.now_ps = until_ps
         bridge = self.bridge
-        for ends, data in chip.tx_chunks:
-            bridge.push(crystal.edges_ps(ends), data)
+        tracing = self._done is not None
+        if tracing:
+            self._trace_queued()
+        for start, ends, data in chip.tx_chunks:
+            times = crystal.edges_ps(ends)
+            bridge.push(times, data)
+            if tracing:
+                self._trace_line(crystal.edge_ps(start), times)
         chip.tx_chunks.clear()
-        return bridge.release(until_ps)
+        packets = bridge.release(until_ps)
+        if tracing:
+            self._trace_delivered(packets)
+        return packets
+
+    def take_frame_trace(self) -> list[FrameTrace]:
+        """The frames that have reached the host since the last call, in the order sent (Board(trace=True))."""
+        if self._done is None:
+            raise ValueError("take_frame_trace(): this board was made without a trace; use Board(..., trace=True)")
+        done, self._done = self._done, []
+        return done
+
+    # Records are [seq, type, window close ps, queued ps, first byte index, last byte index, first start ps,
+    # last end ps]; bytes reach the line and the host in the order they were queued, so a frame is
+    # found by its byte indices in the TX stream.
+    def _trace_queued(self) -> None:
+        edge_ps = self.crystal.edge_ps
+        for seq, kind, window_end, x, first, length in self.firmware.trace:
+            close = self.tick_to_ps(window_end) if window_end >= 0 else None
+            self._open.append([seq, kind, close, edge_ps(x), first, first + length - 1, None, None])
+        self.firmware.trace.clear()
+
+    def _trace_line(self, start_ps: int, ends_ps: list[int]) -> None:
+        begin = self._line_bytes
+        end = begin + len(ends_ps)
+        for rec in self._open:
+            first, last = rec[4], rec[5]
+            if first >= end:
+                break
+            if first >= begin:  # bytes of a chunk are back to back: each starts where the one before ended
+                rec[6] = start_ps if first == begin else ends_ps[first - begin - 1]
+            if begin <= last < end:
+                rec[7] = ends_ps[last - begin]
+        self._line_bytes = end
+
+    def _trace_delivered(self, packets: list[tuple[int, bytes]]) -> None:
+        open_, done = self._open, self._done
+        for arrival, data in packets:
+            self._host_bytes += len(data)
+            while open_ and open_[0][5] < self._host_bytes:
+                seq, kind, close, queued, _, _, start, end = open_.popleft()
+                done.append(FrameTrace(seq, kind, close, queued, start, end, arrival))
 
     def write(self, time_ps: int, data: bytes) -> None:
         """Host-to-board bytes written at ``time_ps``; they reach the UART's RX after the bridge's latency."""

@@ -54,7 +54,7 @@ class Chip:
         self.gpio_ie_at = _NEVER
         self.gpio_ris = 0
         self.tx = TxLine(config.uart_divider())
-        self.tx_chunks: list[tuple[list[int], bytes]] = []  # (end cycle of each byte, bytes) on the line
+        self.tx_chunks: list[tuple[int, list[int], bytes]] = []  # (first start bit, end of each byte, bytes)
         self.thre_gen = 0
         self.uart_thre = False
         self.rx_fifo = bytearray()
@@ -131,8 +131,11 @@ class Chip:
 
     def uart_send(self, cycle: int, data: bytes) -> None:
         """Write ``data`` (at most 16 bytes) into the empty TX FIFO at ``cycle``; THRE fires when it empties."""
-        ends, empty_at = self.tx.load(cycle, len(data))
-        self.tx_chunks.append((ends, data))
+        tx = self.tx
+        ends, empty_at = tx.load(cycle, len(data))
+        # the first start bit, at the PCLK edge it falls on (the ends are rounded up alike)
+        start = -(-(tx.free_sub - len(data) * tx.byte_sub) // tx.scale)
+        self.tx_chunks.append((start, ends, data))
         self.thre_gen += 1
         self._push(empty_at, _THRE, 0, self.thre_gen)
 

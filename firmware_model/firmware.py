@@ -103,6 +103,10 @@ class Firmware:
         self.status_deadline = 0
         self.tx_seq = 0
         self.tx_buf = bytearray()
+        self.tx_queued = 0                   # bytes that ever entered the TX ring
+        # evaluation only (Board(trace=True) sets a list): one (seq, type, window end tick or -1,
+        # queued cycle, index of its first byte in the TX stream, length) per frame queued
+        self.trace: list | None = None
         self.tx_running = False
         self.cmd_buf = bytearray()
         self.cmd_discarding = False
@@ -231,7 +235,7 @@ class Firmware:
         cfg = self.cfg
         step = cfg.main_edge_cycles
         self.x = x
-        frames: list[bytes] = []
+        frames: list[tuple] = []  # (frame, seq, type, window end tick or -1), see _frame
         cost = 0
         ring = self.ring
         while self.ring_count:
@@ -267,23 +271,27 @@ class Firmware:
             return None
         if not frames:
             return cost, _nothing
-        cost += sum(cfg.main_frame_cycles + cfg.main_byte_cycles * len(f) for f in frames)
+        cost += sum(cfg.main_frame_cycles + cfg.main_byte_cycles * len(f[0]) for f in frames)
         return cost, lambda at: self._queue_frames(at, frames)
 
-    def _queue_frames(self, x: int, frames: list[bytes]) -> None:
+    def _queue_frames(self, x: int, frames: list[tuple]) -> None:
         limit = self.cfg.tx_buffer_bytes
-        for frame in frames:
+        for frame, seq, kind, window_end in frames:
             if len(self.tx_buf) + len(frame) > limit:
                 self.uart_overruns += 1  # the line drains slower than we produce: drop the whole frame
                 continue
+            if self.trace is not None:
+                self.trace.append((seq, kind, window_end, x, self.tx_queued, len(frame)))
             self.tx_buf += frame
+            self.tx_queued += len(frame)
         if self.tx_buf and not self.tx_running:
             self._send_fifo(x)
 
-    def _frame(self, message) -> bytes:
+    def _frame(self, message, window_end: int = -1) -> tuple[bytes, int, int, int]:
+        """Encode ``message`` under the next seq: (frame, seq, type, end tick of its sweep window or -1)."""
         frame = encode(message)
         self.tx_seq = (self.tx_seq + 1) & 0xFFFF
-        return frame
+        return frame, message.seq, message.TYPE, window_end
 
     def _header(self) -> dict:
         return {"seq": self.tx_seq, "device": self.device}
@@ -476,7 +484,7 @@ class Firmware:
             return
         sweep = Sweep(self.win_axis, self.win_index, self.win_sync, self.win_period & U32, tuple(pulses),
                       self.win_station, **self._header())
-        frame = self._frame(sweep)
+        frame = self._frame(sweep, self.win_end)
         if self.stream == StreamMode.PER_SWEEP:
             frames.append(frame)
         elif self.win_axis == 0:

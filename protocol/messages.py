@@ -100,7 +100,7 @@ class _Message:
 
 @dataclass(frozen=True, slots=True)
 class SensorPulse:
-    """One sensor's pulse in a sweep: capture ticks relative to the sync's rising edge."""
+    """One sensor's pulse in a sweep: capture ticks after this sensor's own capture of the sync's reference."""
 
     rise: int = 0
     fall: int = 0
@@ -195,7 +195,7 @@ class Sweep(_Message):
 
     axis: int
     sweep_index: int
-    sync_tick: int          # capture tick of the sync's rising edge (extended to 64 bits)
+    sync_tick: int          # tick of the sync's reference, P1 centre less half its nominal width (64-bit)
     period_ticks: int       # this axis' measured rotor period
     pulses: tuple[SensorPulse, ...]
     base_station: int = 0
