@@ -32,6 +32,9 @@ class PoseRecord:
     seen: tuple[bool, ...] = ()  # per sensor: it saw the laser in that sweep
 
 
+STAGES = ("sweep_wait", "firmware", "uart", "usb_bridge")
+
+
 @dataclass(frozen=True)
 class RunSummary:
     """What `dualsweep run` ends with; every key but the wall-clock ones is a function of the seed."""
@@ -84,6 +87,9 @@ class Evaluator:
         self.records: list[PoseRecord] = []
         self.host_seconds: list[float] = []
         self._crossings: dict[tuple[int, int], list[int]] = defaultdict(list)  # (object, axis) → sorted ps
+        self._frames: list[dict[int, object]] = [{} for _ in boards]  # per board: seq → FrameTrace
+        self.latencies: list[float] = []   # per laser crossing: crossing → its Sweep's bytes at the host
+        self.stages: dict[str, list[float]] = {name: [] for name in STAGES}
         self.last_error_m = math.nan
 
     @property
@@ -95,6 +101,12 @@ class Evaluator:
         """Remember the true laser crossing times, for latency."""
         for c in crossings:
             self._crossings[(c.object_id, c.axis)].append(c.time_ps)
+
+    def add_frame_trace(self, index: int, records) -> None:
+        """Remember the board's frame trace (firmware_model.board.FrameTrace), for the latency split."""
+        frames = self._frames[index]
+        for record in records:
+            frames[record.seq] = record
 
     def add_pose(self, output, arrival_ps: int, host_s: float, tick_hz: float) -> PoseRecord:
         """Score one pose output of the host pipeline against the truth at its own instant."""
@@ -109,11 +121,19 @@ class Evaluator:
         window = self.world.rotor_period_ps // 8
         times = self._crossings[(output.object_id, output.axis)]
         first = bisect.bisect_left(times, t_ps - window)
-        if first < len(times) and times[first] > t_ps + window:
-            first = len(times)
+        last = bisect.bisect_right(times, t_ps + window)
         # Up to the bytes reaching the host: emulated, so reproducible; the host's own (wall-clock)
         # processing is kept apart in host_seconds.
-        latency = (arrival_ps - times[first]) * 1e-12 if first < len(times) else math.nan
+        latency = (arrival_ps - times[first]) * 1e-12 if first < last else math.nan
+        frame = self._frames[output.object_id].pop(output.seq, None)
+        for crossing_ps in times[first:last]:
+            self.latencies.append((arrival_ps - crossing_ps) * 1e-12)
+            if frame is not None and frame.window_close_ps is not None:
+                for name, begin, end in (("sweep_wait", crossing_ps, frame.window_close_ps),
+                                         ("firmware", frame.window_close_ps, frame.queued_ps),
+                                         ("uart", frame.queued_ps, frame.last_byte_end_ps),
+                                         ("usb_bridge", frame.last_byte_end_ps, frame.delivered_ps)):
+                    self.stages[name].append((end - begin) * 1e-12)
         record = PoseRecord(
             time_s=t_ps * 1e-12, object_id=output.object_id,
             position=tuple(float(v) for v in p_est), quaternion=tuple(float(v) for v in est.quaternion),
@@ -127,12 +147,13 @@ class Evaluator:
         self.last_error_m = record.position_error_m
         return record
 
-    def summary(self, duration_s: float, wall_s: float, pipelines, seed: int, stages: dict) -> RunSummary:
-        """The run's figures."""
+    def summary(self, duration_s: float, wall_s: float, pipelines, seed: int) -> RunSummary:
+        """The run's figures; latency is per laser crossing, its stages are medians."""
         err = np.array([r.position_error_m for r in self.records])
         rot = np.array([r.orientation_error_rad for r in self.records])
-        lat = np.array([r.latency_s for r in self.records if not math.isnan(r.latency_s)])
+        lat = np.array(self.latencies)
         n = len(self.records)
+        stages = {name: float(np.median(v)) if v else math.nan for name, v in self.stages.items()}
 
         def rms(a):
             return float(np.sqrt(np.mean(a ** 2))) if len(a) else math.nan

@@ -11,6 +11,8 @@ import time
 from dataclasses import dataclass, field
 from typing import Callable
 
+import numpy as np
+
 import protocol
 
 from .evaluation import Evaluator, RunSummary
@@ -62,7 +64,7 @@ class RigRun:
         self.options = options
         self.world = World(rig.world, rig.seed)
         self.boards = [Board(rig.board, sensor_count=obj.constellation.size, device_id=obj.object_id,
-                             seed=rig.seed, nominal_rotor_hz=rig.world.rotor_rate_hz)
+                             seed=rig.seed, nominal_rotor_hz=rig.world.rotor_rate_hz, trace=True)
                        for obj in self.world.objects]
         calibration = base_station_calibration(rig.world)
         self.pipelines = [HostPipeline(obj.constellation, rig.host, calibration) for obj in self.world.objects]
@@ -96,6 +98,7 @@ class RigRun:
         produced = []  # PoseRecords
         for index, (board, pipeline) in enumerate(zip(self.boards, self.pipelines)):
             chunks = board.advance(until_ps, per_object[index])
+            self.evaluator.add_frame_trace(index, board.take_frame_trace())
             if self.ptys:
                 chunks = self._through_pty(index, chunks, until_ps)
             for arrival_ps, data in chunks:
@@ -160,7 +163,7 @@ class RigRun:
     def summary(self) -> RunSummary:
         """The figures of what has run so far."""
         wall = time.perf_counter() - self._wall0
-        return self.evaluator.summary(self.now_ps * 1e-12, wall, self.pipelines, self.rig.seed, {})
+        return self.evaluator.summary(self.now_ps * 1e-12, wall, self.pipelines, self.rig.seed)
 
     def live_stats(self) -> dict:
         """Figures for the live view's side panel."""
@@ -168,4 +171,6 @@ class RigRun:
         return {"pose_rate_hz": sum(s.pose_rate_hz for s in stats) / max(1, len(stats)),
                 "residual_rad": stats[0].last_residual if stats else float("nan"),
                 "frames_ok": sum(s.frames_ok for s in stats), "frames_bad": sum(s.frames_bad for s in stats),
-                "position_error_m": self.evaluator.last_error_m}
+                "position_error_m": self.evaluator.last_error_m,
+                "latency_p50_s": float(np.median(self.evaluator.latencies[-200:]))
+                if self.evaluator.latencies else float("nan")}

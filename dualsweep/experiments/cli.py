@@ -1,0 +1,149 @@
+"""`dualsweep experiment ...`: the paper's evaluation, rerun."""
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from pathlib import Path
+
+from protocol.constellation import Constellation
+
+from . import chain, table1
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"{value} must be at least 1")
+    return value
+
+
+def _seed(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"{value}: the seed must be a non-negative integer")
+    return value
+
+
+def register(subparsers) -> None:
+    """Add `experiment` and its sub-subcommands."""
+    parser = subparsers.add_parser("experiment", help="rerun the paper's evaluation (Table I, Fig. 7)",
+                                   description=__doc__.split(":")[0] + ".")
+    sub = parser.add_subparsers(dest="experiment", metavar="EXPERIMENT", required=True)
+    t1 = sub.add_parser(
+        "table1", help="Table I and Fig. 7: range error against angular noise, paper's method vs ours vs CRLB",
+        description="Reproduce the paper's Table I and Fig. 7 with the paper's method, our solver and the "
+                    "Cramér–Rao bound, for the paper's triangle and the 4-sensor quad, on and off axis.")
+    t1.add_argument("--out", type=Path, metavar="DIR",
+                    help="write table1.md and the fig7_*.png plots into DIR (created if missing)")
+    t1.add_argument("--workers", type=_positive_int, default=os.cpu_count() or 1, metavar="N",
+                    help="processes to run on (default: the number of CPUs, %(default)s here)")
+    t1.add_argument("--trials", type=_positive_int, metavar="N",
+                    help=f"noise draws per range and noise level (default {table1.Table1Config.trials}, "
+                         f"with --quick {table1.Table1Config.quick().trials})")
+    t1.add_argument("--seed", type=_seed, default=table1.Table1Config.seed,
+                    help="seed of every noise draw (default %(default)s); same seed, same table")
+    t1.add_argument("--quick", action="store_true", help="a small run: 4 ranges and fewer trials")
+    t1.add_argument("--constellation", action="append", metavar="NAME|FILE",
+                    help="a built-in constellation or a constellation TOML file; repeat for several "
+                         f"(default: {', '.join(table1.Table1Config.constellations)})")
+    t1.add_argument("--no-chain", action="store_true",
+                    help="skip the second table (noise from the emulated chain, `experiment chain`)")
+    t1.set_defaults(func=run_table1)
+    ch = sub.add_parser(
+        "chain", help="Table I with the noise of the emulated chain (world -> firmware -> host)",
+        description="The Table I error, with the noise made by the emulated rig (rotor jitter, optics, "
+                    "timer capture, firmware, host) for the ideal and paper presets instead of added "
+                    "to angles.")
+    ch.add_argument("--out", type=Path, metavar="DIR", help="write chain.md into DIR (created if missing)")
+    ch.add_argument("--workers", type=_positive_int, default=os.cpu_count() or 1, metavar="N",
+                    help="processes to run on (default: the number of CPUs, %(default)s here)")
+    ch.add_argument("--seed", type=_seed, default=chain.ChainConfig.seed,
+                    help="seed of every run (default %(default)s); same seed, same table")
+    ch.add_argument("--quick", action="store_true", help="a small run: 3 ranges, 2 s each")
+    ch.set_defaults(func=run_chain)
+
+
+def _command_line(args) -> str:
+    parts = ["dualsweep experiment table1"]
+    if args.quick:
+        parts.append("--quick")
+    if args.trials is not None:
+        parts.append(f"--trials {args.trials}")
+    parts += [f"--constellation {c}" for c in args.constellation or ()]
+    parts.append(f"--seed {args.seed}")
+    return " ".join(parts)
+
+
+def run_table1(args) -> int:
+    """Handler of `dualsweep experiment table1`."""
+    overrides = {"seed": args.seed}
+    if args.trials is not None:
+        overrides["trials"] = args.trials
+    if args.constellation:
+        for name in args.constellation:
+            try:
+                Constellation.load(name)
+            except (ValueError, OSError) as exc:
+                print(f"--constellation: {exc}", file=sys.stderr)
+                return 2
+        overrides["constellations"] = tuple(args.constellation)
+    config = table1.Table1Config.quick(**overrides) if args.quick else table1.Table1Config(**overrides)
+    if args.out is not None:
+        try:
+            args.out.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            print(f"cannot create output directory {args.out}: {exc.strerror}", file=sys.stderr)
+            return 1
+    start = time.monotonic()
+    result = table1.run(config, workers=args.workers, progress=True)
+    text = table1.format_markdown(result, _command_line(args))
+    print(text)
+    print(f"table1: {time.monotonic() - start:.1f} s on {args.workers} worker(s)", file=sys.stderr)
+    if args.out is not None:
+        (args.out / "table1.md").write_text(text + "\n")
+    if not args.no_chain and run_chain(args) != 0:
+        return 1
+    if args.out is None:
+        return 0
+    try:
+        paths = table1.write_plots(result, args.out)
+    except ImportError:
+        print(f"wrote {args.out / 'table1.md'}; the plots need matplotlib: pip install matplotlib",
+              file=sys.stderr)
+        return 1
+    print(f"wrote {args.out / 'table1.md'} and {len(paths)} plots in {args.out}", file=sys.stderr)
+    return 0
+
+
+def run_chain(args) -> int:
+    """Handler of `dualsweep experiment chain` (and the second half of `table1`)."""
+    overrides = {"seed": args.seed}
+    if getattr(args, "constellation", None):
+        overrides["constellations"] = tuple(args.constellation)
+    if args.quick:
+        overrides.update(ranges_m=(0.3, 1.5, 5.0), duration_s=2.0)
+    config = chain.ChainConfig(**overrides)
+    start = time.monotonic()
+    result = chain.run(config, workers=args.workers, progress=True)
+    command = " ".join(["dualsweep experiment chain"] + (["--quick"] if args.quick else [])
+                       + [f"--constellation {c}" for c in overrides.get("constellations", ())]
+                       + [f"--seed {args.seed}"])
+    text = chain.format_markdown(result, command)
+    print("\n" + text)
+    print(f"chain: {time.monotonic() - start:.1f} s on {args.workers} worker(s)", file=sys.stderr)
+    if args.out is not None:
+        try:
+            args.out.mkdir(parents=True, exist_ok=True)
+            (args.out / "chain.md").write_text(text + "\n")
+        except OSError as exc:
+            print(f"cannot write {args.out / 'chain.md'}: {exc.strerror}", file=sys.stderr)
+            return 1
+    return 0
