@@ -18,7 +18,7 @@ import protocol
 from .evaluation import Evaluator, RunSummary
 from .rig import Rig
 
-STEP_PS = 5_000_000_000  # 5 ms of emulated time per loop step: well under a sweep, so latency is not quantised by it
+STEP_PS = 20_000_000_000  # 20 ms of emulated time per loop step; results do not depend on it (every stage runs event to event)
 
 
 @dataclass(frozen=True)
