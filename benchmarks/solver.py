@@ -1,16 +1,23 @@
 """Host maths benchmark: accuracy against the Cramér–Rao bound, the three-sensor ambiguity while
 tracking, the paper method from random starts, and solver speed beside poselib's P3P.
 
-    python benchmarks/solver.py [--quick]
+    python benchmarks/solver.py [--quick] [--baseline DIR]
 
 Prints one table per figure; rows() returns them all as dicts for benchmarks/run.py.
 Speeds are medians of several runs on this machine, with poselib (C++) run side by side on the
 same inputs when it is installed (pip install poselib; a benchmark-only dependency).
+``--baseline DIR`` (or DUALSWEEP_BASELINE=DIR): DIR holds another copy of the ``host`` package
+(say an older commit's, `git worktree add DIR REV`, or a copy of its host/); its speed rows are
+measured on the same inputs in a subprocess, alternating with this one's, and the table gains
+its value and the speed-up (> 1: this code is faster).
 """
 from __future__ import annotations
 
+import json
 import math
+import os
 import statistics
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -19,8 +26,11 @@ import numpy as np
 
 # Run as a script, this folder leads sys.path and benchmarks/protocol.py would shadow the
 # protocol package: put the repository (and tests/, for the synthetic truth) first instead.
+# A baseline run (the subprocess of --baseline) puts its own host package before both.
 _ROOT = Path(__file__).resolve().parents[1]
 sys.path[:0] = [str(_ROOT), str(_ROOT / "tests")]
+if "--as-baseline" in sys.argv:
+    sys.path.insert(0, sys.argv[sys.argv.index("--as-baseline") + 1])
 
 from host.crlb import position_crlb, position_rmse_bound  # noqa: E402
 from host.filter import PoseTracker  # noqa: E402
@@ -221,10 +231,41 @@ def speed_rows(count: int, seed: int = 3) -> list[dict]:
     return rows
 
 
-def rows(quick: bool = False) -> list[dict]:
-    """Every table of this benchmark as a list of dicts."""
+_HOST_SPEED_ROWS = 4   # the first four speed rows time host code; the rest are poselib's
+
+
+def _baseline_speed(baseline: str, count: int) -> list[dict]:
+    """speed_rows of the host package in ``baseline``, measured in a subprocess."""
+    out = subprocess.run([sys.executable, __file__, "--speed-json", str(count), "--as-baseline", baseline],
+                         check=True, capture_output=True, text=True).stdout
+    return json.loads(out)
+
+
+def compared_speed_rows(count: int, baseline: str | None, rounds: int = 3) -> list[dict]:
+    """speed_rows with columns ``baseline`` and ``speedup`` against the host package in ``baseline``
+    (NaN without one): medians over ``rounds`` runs of each, the two alternating."""
+    ours, theirs = [], []
+    for _ in range(rounds if baseline else 1):
+        ours.append(speed_rows(count))
+        if baseline:
+            theirs.append(_baseline_speed(baseline, count))
+    table = []
+    for i, row in enumerate(ours[0]):
+        row = dict(row, value=statistics.median(r[i]["value"] for r in ours))
+        base = float("nan")
+        if theirs and i < _HOST_SPEED_ROWS:
+            base = statistics.median(r[i]["value"] for r in theirs)
+        faster = base / row["value"] if row["unit"].startswith("µs") else row["value"] / base
+        table.append(dict(row, baseline=base, speedup=faster))
+    return table
+
+
+def rows(quick: bool = False, baseline: str | None = None) -> list[dict]:
+    """Every table of this benchmark as a list of dicts; ``baseline`` as for --baseline (default:
+    the DUALSWEEP_BASELINE environment variable, if set)."""
+    baseline = baseline or os.environ.get("DUALSWEEP_BASELINE") or None
     return (accuracy_rows(1000 if quick else 10000) + tracking_rows(2 if quick else 6, 10.0 if quick else 20.0)
-            + paper_rows(100 if quick else 500) + speed_rows(2000 if quick else 20000))
+            + paper_rows(100 if quick else 500) + compared_speed_rows(2000 if quick else 20000, baseline))
 
 
 def _print(table_rows: list[dict]) -> None:
@@ -240,4 +281,10 @@ def _print(table_rows: list[dict]) -> None:
 
 
 if __name__ == "__main__":
-    _print(rows(quick="--quick" in sys.argv))
+    if "--speed-json" in sys.argv:     # the baseline's half of --baseline
+        count = int(sys.argv[sys.argv.index("--speed-json") + 1])
+        print(json.dumps([{k: float(v) if isinstance(v, np.floating) else v for k, v in r.items()}
+                          for r in speed_rows(count)[:_HOST_SPEED_ROWS]]))
+    else:
+        base = sys.argv[sys.argv.index("--baseline") + 1] if "--baseline" in sys.argv else None
+        _print(rows(quick="--quick" in sys.argv, baseline=base))

@@ -20,11 +20,9 @@ from enum import IntFlag
 
 import numpy as np
 
-from host.geometry import (quaternion_from_rotation, rotation_from_vector, rotation_vector,
-                           rotations_from_vectors)
-from host.measurement import IDEAL, Calibration, predict_angles, wrap
-from host.solvers import PoseError, constellation_arrays, pose_distance, solve_pose
-from host.solvers.refine import _cross_rows
+from host.geometry import quaternion_of
+from host.measurement import IDEAL, Calibration
+from host.solvers import PoseError, constellation_arrays, pose_distance, scalar, solve_pose
 
 
 PAPER_NOISE = 400 * 2.0 * math.pi * 15.0 / 72e6   # rad: the prototype's measured angle noise
@@ -63,46 +61,68 @@ class PoseEstimate:
 
 
 class _Hypothesis:
-    """One EKF: nominal state and 12×12 error covariance, with its cumulative innovation score."""
+    """One EKF: nominal state and 12×12 error covariance, with its cumulative innovation score.
+    The nominal state is kept in floats (p, v, w 3-tuples, R a row-major 9-tuple): numpy's
+    per-call overhead on 3-vectors would cost more than the arithmetic."""
 
     __slots__ = ("p", "v", "R", "w", "P", "t", "score")
 
     def __init__(self, R, p, P, t):
-        self.p, self.v = np.array(p, float), np.zeros(3)
-        self.R, self.w = np.array(R, float), np.zeros(3)
+        self.p, self.v = tuple(np.asarray(p, float).tolist()), (0.0, 0.0, 0.0)
+        self.R, self.w = tuple(np.asarray(R, float).ravel().tolist()), (0.0, 0.0, 0.0)
         self.P, self.t, self.score = P, t, 0.0
 
     def predict(self, t: float, q_acc: float, q_ang: float) -> None:
         dt = t - self.t
         if dt <= 0.0:
             return
-        self.p = self.p + self.v * dt
-        self.R = rotation_from_vector(self.w * dt) @ self.R
-        F = np.eye(12)
-        F[0:3, 3:6] = F[6:9, 9:12] = np.eye(3) * dt
-        self.P = F @ self.P @ F.T + _process_noise(dt, q_acc, q_ang)
+        (px, py, pz), (vx, vy, vz), (wx, wy, wz) = self.p, self.v, self.w
+        self.p = (px + vx * dt, py + vy * dt, pz + vz * dt)
+        self.R = scalar.matmul3(scalar.rotation_from_vector(wx * dt, wy * dt, wz * dt), self.R)
+        F = _EYE12 + dt * _RATE_TO_VALUE
+        P = F @ self.P @ F.T
+        P.ravel()[_Q_INDEX] += _q_values(dt, q_acc, q_ang)
+        self.P = P
         self.t = t
 
-    def measure(self, points, axis, cal, dts):
-        """Predicted angles (K,) of the given sensors at offsets dts (K,) from self.t, and H (K, 12)."""
-        p = self.p + self.v * dts[:, None]
-        # Exact rotation to each sensor's time: ω dt is up to ~0.1 rad for a fast-turning object.
-        rs = rotations_from_vectors(self.w[None, :] * dts[:, None]) @ self.R     # (K, 3, 3)
-        u = np.matmul(rs, points[:, :, None])[..., 0]
-        angle, g = predict_angles(u + p, axis, cal, gradient=True)
-        gu = _cross_rows(u, g)
-        H = np.concatenate([g, g * dts[:, None], gu, gu * dts[:, None]], axis=1)
-        return angle, H
+    def measure(self, points, seen, axis, model, dts, z):
+        """Innovations ν (K,) of the angles z of the seen sensors, crossed at offsets dts from
+        self.t, and H (K, 12); both views of one array."""
+        r00, r01, r02, r10, r11, r12, r20, r21, r22 = self.R
+        (px, py, pz), (vx, vy, vz), (wx, wy, wz) = self.p, self.v, self.w
+        ox, oy, oz = model.o0 if axis == 0 else model.o1
+        t, phase = (model.t0, model.ph0) if axis == 0 else (model.t1, model.ph1)
+        rows = []
+        for i in seen:
+            sx, sy, sz = points[i]
+            dt = dts[i]
+            # Exact rotation to each sensor's time: ω dt is up to ~0.1 rad for a fast-turning object.
+            m0, m1, m2, m3, m4, m5, m6, m7, m8 = scalar.rotation_from_vector(wx * dt, wy * dt, wz * dt)
+            ax = r00 * sx + r01 * sy + r02 * sz
+            ay = r10 * sx + r11 * sy + r12 * sz
+            az = r20 * sx + r21 * sy + r22 * sz
+            ux, uy, uz = m0 * ax + m1 * ay + m2 * az, m3 * ax + m4 * ay + m5 * az, m6 * ax + m7 * ay + m8 * az
+            X, Y, Z = ux + px + vx * dt, uy + py + vy * dt, uz + pz + vz * dt
+            if axis == 0:
+                angle, gx, gy, gz = scalar.angle_gradient(X - ox, Y - oy, Z - oz, t)
+            else:
+                angle, gz, gy, gx = scalar.angle_gradient(Z - oz, Y - oy, X - ox, t)
+            cx, cy, cz = uy * gz - uz * gy, uz * gx - ux * gz, ux * gy - uy * gx
+            rows += (gx, gy, gz, gx * dt, gy * dt, gz * dt, cx, cy, cz, cx * dt, cy * dt, cz * dt,
+                     scalar.wrap(z[i] - angle - phase))
+        A = np.array(rows).reshape(-1, 13)
+        return A[:, 12], A[:, :12]
 
     def inject(self, dx) -> None:
-        self.p = self.p + dx[0:3]
-        self.v = self.v + dx[3:6]
-        self.R = rotation_from_vector(dx[6:9]) @ self.R
-        self.w = self.w + dx[9:12]
+        d = dx.tolist()
+        p, v, w = self.p, self.v, self.w
+        self.p = (p[0] + d[0], p[1] + d[1], p[2] + d[2])
+        self.v = (v[0] + d[3], v[1] + d[4], v[2] + d[5])
+        self.R = scalar.matmul3(scalar.rotation_from_vector(d[6], d[7], d[8]), self.R)
+        self.w = (w[0] + d[9], w[1] + d[10], w[2] + d[11])
 
     def pose_covariance(self) -> np.ndarray:
-        idx = np.r_[0:3, 6:9]
-        return self.P[np.ix_(idx, idx)].copy()
+        return self.P.ravel()[_POSE_FLAT].reshape(6, 6)
 
 
 class PoseTracker:
@@ -131,6 +151,8 @@ class PoseTracker:
         self.constellation = constellation
         self._length = float(np.max(np.linalg.norm(self.points - self.points.mean(axis=0), axis=1)))
         self.calibration = IDEAL if calibration is None else calibration
+        self._model = scalar.plane_model(self.calibration)
+        self._pts = [tuple(s) for s in self.points.tolist()]
         for name, value in (("sigma", sigma), ("accel_noise", accel_noise),
                             ("angular_accel_noise", angular_accel_noise), ("gate", gate),
                             ("max_pair_gap_s", max_pair_gap_s), ("prune_score", prune_score)):
@@ -187,18 +209,20 @@ class PoseTracker:
         z = np.asarray(angles, float)
         if z.shape != (n,):
             raise ValueError(f"angles must have shape ({n},) for this {n}-sensor constellation, got {z.shape}")
+        t0 = float(time_s)
         if times_s is None:
-            times = np.full(n, float(time_s))
+            tl = [t0] * n
         else:
             times = np.asarray(times_s, float)
             if times.shape != (n,):
                 raise ValueError(f"times_s must have shape ({n},), got {times.shape}")
-            times = np.where(np.isfinite(times), times, float(time_s))
-        seen = np.isfinite(z)
-        t_ref = float(np.max(times[seen])) if seen.any() else float(time_s)
-        self._last[axis] = (z, times, t_ref)
+            tl = [t if math.isfinite(t) else t0 for t in times.tolist()]
+        zl = z.tolist()
+        seen = [i for i, a in enumerate(zl) if math.isfinite(a)]
+        t_ref = max(tl[i] for i in seen) if seen else t0
+        self._last[axis] = (z, tl, t_ref)
         if self.adaptive_noise:
-            self._learn_noise(axis, z, float(time_s))
+            self._learn_noise(axis, z, t0)
 
         if not self._hyps:
             return self._try_start(axis, t_ref)
@@ -208,15 +232,16 @@ class PoseTracker:
         accepted_any, gated_any, rms = False, False, float("nan")
         for h in self._hyps:
             h.predict(t_ref, self.q_scale * self.q_acc, self.q_scale * self.q_ang)
-        if seen.any():
-            results = [self._update_one(h, axis, z, times, seen, t_ref) for h in self._hyps]
+        if seen:
+            dts = [t - t_ref for t in tl]
+            results = [self._update_one(h, axis, zl, dts, seen) for h in self._hyps]
             best = self._best_index()
             accepted_any, gated_any, rms = results[best]
         if gated_any:
             flags |= TrackFlags.GATED_OUTLIER
         if not accepted_any:
             flags |= TrackFlags.COASTING
-            if seen.any():
+            if seen:
                 self._rejected += 1
                 if self._rejected >= self.max_rejected:
                     # Lost: restart from the latest pair, the last good pose deciding the ambiguity.
@@ -259,8 +284,7 @@ class PoseTracker:
 
     def _still(self) -> bool:
         h = self._hyps[self._reported]
-        return (self.q_scale < 1e-3 and float(np.linalg.norm(h.v)) < 0.02
-                and float(np.linalg.norm(h.w)) < 0.02)
+        return (self.q_scale < 1e-3 and math.hypot(*h.v) < 0.02 and math.hypot(*h.w) < 0.02)
 
     def _try_start(self, axis: int, t_ref: float) -> PoseEstimate | None:
         other = 1 - axis
@@ -308,16 +332,12 @@ class PoseTracker:
             self.noise_var = max(self.noise_var, sol.rms_residual ** 2 * n_res / (n_res - 6))
         return self._estimate(t_ref, sol.rms_residual, TrackFlags.INITIALISING)
 
-    def _update_one(self, h: _Hypothesis, axis, z, times, seen, t_ref):
-        idx = np.flatnonzero(seen)
-        dts = times[idx] - t_ref
-        pred, H = h.measure(self.points[idx], axis, self.calibration, dts)
-        nu = wrap(z[idx] - pred)
-        s_diag = np.sum((H @ h.P) * H, axis=1) + self.noise_var
-        d2 = nu * nu / s_diag
-        ok = d2 <= self.gate2
+    def _update_one(self, h: _Hypothesis, axis, z, dts, seen):
+        nu, H = h.measure(self._pts, seen, axis, self._model, dts, z)
+        HP = H @ h.P
+        d2, ok = self._gate(nu, HP, H)
         is_best = h is self._hyps[self._best_index()]
-        if np.count_nonzero(~ok) * 2 > len(ok) and is_best:
+        if (len(ok) - sum(ok)) * 2 > len(ok) and is_best:
             # Most sensors off at once is not a reflection (those come one sensor at a time): the
             # object started to move (open the process noise fully), or, if it already was
             # open, the angle noise is larger than believed (raise it); then gate again.
@@ -326,27 +346,38 @@ class PoseTracker:
                 h.P = h.P + _process_noise(self._last_dt, self.q_acc, self.q_ang)
             elif self.adaptive_noise:
                 self.noise_var = min(self.noise_var * 9.0, _MAX_NOISE_VAR)
-            s_diag = np.sum((H @ h.P) * H, axis=1) + self.noise_var
-            d2 = nu * nu / s_diag
-            ok = d2 <= self.gate2
+            HP = H @ h.P
+            d2, ok = self._gate(nu, HP, H)
         # Every hypothesis is scored on the same angles, gated ones capped at the gate.
-        h.score += float(np.sum(np.minimum(d2, self.gate2)))
-        gated = bool(np.any(~ok))
-        if not ok.any():
+        gate2 = self.gate2
+        h.score += sum(d if d < gate2 else gate2 for d in d2)
+        n_ok = sum(ok)
+        gated = n_ok < len(ok)
+        if not n_ok:
             return False, gated, float("nan")
-        H, nu = H[ok], nu[ok]
-        PHt = h.P @ H.T
-        S = H @ PHt + np.eye(len(nu)) * self.noise_var
-        K = np.linalg.solve(S, PHt.T).T
+        if gated:
+            H, nu, HP = H[ok], nu[ok], HP[ok]
+        # P symmetric: P Hᵀ = (H P)ᵀ.
+        K = np.linalg.solve(HP @ H.T + self.noise_var * np.eye(len(nu)), HP).T
         dx = K @ nu
         h.inject(dx)
-        I_KH = np.eye(12) - K @ H
-        h.P = I_KH @ h.P @ I_KH.T + (K * self.noise_var) @ K.T
-        h.P = 0.5 * (h.P + h.P.T)
+        # Joseph form, (I − K H) P (I − K H)ᵀ + K R Kᵀ: stays positive definite under rounding.
+        A = _EYE12 - K @ H
+        P = A @ h.P @ A.T
+        P += (self.noise_var * K) @ K.T
+        P += P.T
+        P *= 0.5
+        h.P = P
         post = nu - H @ dx
         if is_best:
-            self._adapt(float(np.mean(d2[ok])), post, H, h.P)
-        return True, gated, float(np.sqrt(np.mean(post * post)))
+            self._adapt(sum(d for d, o in zip(d2, ok) if o) / n_ok, post, H, h.P)
+        return True, gated, math.sqrt(float(post @ post) / len(post))
+
+    def _gate(self, nu, HP, H):
+        """Normalised squared innovations ν²/S_ii (list) and which pass the gate (list of bools)."""
+        var, gate2 = self.noise_var, self.gate2
+        d2 = [n * n / (s + var) for n, s in zip(nu.tolist(), np.einsum("ij,ij->i", HP, H).tolist())]
+        return d2, [d <= gate2 for d in d2]
 
     def _adapt(self, nis: float, post, H, P) -> None:
         """Adaptive process noise: it follows the normalised innovations (NIS)."""
@@ -359,7 +390,7 @@ class PoseTracker:
     def _best_index(self) -> int:
         """The hypothesis to report: the reported one until another beats it by a clear margin."""
         scores = [h.score for h in self._hyps]
-        best = int(np.argmin(scores))
+        best = min(range(len(scores)), key=scores.__getitem__) if len(scores) > 1 else 0
         if self._reported < len(scores) and scores[self._reported] - scores[best] < _SWITCH_MARGIN:
             return self._reported
         self._reported = best
@@ -389,36 +420,50 @@ class PoseTracker:
         ambiguous = len(self._hyps) > 1
         if ambiguous:
             flags |= TrackFlags.AMBIGUOUS
-        self._last_pose = (h.R.copy(), h.p.copy())
-        return PoseEstimate(t, h.p.copy(), h.R.copy(), quaternion_from_rotation(h.R), h.v.copy(),
-                            h.w.copy(), h.pose_covariance(), rms, ambiguous, int(flags))
+        R, p = np.array(h.R).reshape(3, 3), np.array(h.p)
+        self._last_pose = (R, p)
+        return PoseEstimate(t, p.copy(), R.copy(), quaternion_of(h.R), np.array(h.v),
+                            np.array(h.w), h.pose_covariance(), rms, ambiguous, int(flags))
 
 
-def _masks():
-    # Where the dt³/3, dt²/2 and dt terms sit for the (p, v) and the (θ, ω) pairs.
-    out = []
+def _q_layout():
+    # Flat indices into a 12×12 of the non-zero entries of Q: per (p, v) and (θ, ω) pair, the
+    # (value, value), (value, rate), (rate, value) and (rate, rate) diagonals.
+    idx = []
     for k in (0, 6):
-        m = np.zeros((3, 12, 12))
-        for j, (a, b) in enumerate((((0, 3), (0, 3)), ((0, 3), (3, 6)), ((3, 6), (3, 6)))):
-            m[j, k + a[0]:k + a[1], k + b[0]:k + b[1]] = np.eye(3)
-            m[j, k + b[0]:k + b[1], k + a[0]:k + a[1]] = np.eye(3)
-        out.append(m)
-    return out
+        for a, b in ((0, 0), (0, 3), (3, 0), (3, 3)):
+            idx += [(k + a + c) * 12 + k + b + c for c in range(3)]
+    return np.array(idx)
 
 
-_Q_MASKS = _masks()
+_Q_INDEX = _q_layout()
+_POSE_FLAT = (np.r_[0:3, 6:9][:, None] * 12 + np.r_[0:3, 6:9]).ravel()   # (p, θ) block, flat
+_EYE12 = np.eye(12)
+_RATE_TO_VALUE = np.zeros((12, 12))
+_RATE_TO_VALUE[0:3, 3:6] = _RATE_TO_VALUE[6:9, 9:12] = np.eye(3)   # F = I + dt · this
+
+
+def _q_values(dt: float, q_acc: float, q_ang: float) -> np.ndarray:
+    """The entries of _process_noise at _Q_INDEX."""
+    c3, c2, c1 = dt ** 3 / 3.0, dt ** 2 / 2.0, dt
+    a3, a2, a1, b3, b2, b1 = q_acc * c3, q_acc * c2, q_acc * c1, q_ang * c3, q_ang * c2, q_ang * c1
+    return np.array((a3, a3, a3, a2, a2, a2, a2, a2, a2, a1, a1, a1,
+                     b3, b3, b3, b2, b2, b2, b2, b2, b2, b1, b1, b1))
 
 
 def _process_noise(dt: float, q_acc: float, q_ang: float) -> np.ndarray:
     """Discrete process noise of constant velocity under white acceleration, over dt."""
-    c = np.array([dt ** 3 / 3.0, dt ** 2 / 2.0, dt])
-    return q_acc * np.tensordot(c, _Q_MASKS[0], 1) + q_ang * np.tensordot(c, _Q_MASKS[1], 1)
+    Q = np.zeros((12, 12))
+    Q.ravel()[_Q_INDEX] = _q_values(dt, q_acc, q_ang)
+    return Q
 
 
 def _close(a: _Hypothesis, b: _Hypothesis) -> bool:
-    d = np.concatenate([a.p - b.p, rotation_vector(a.R @ b.R.T)])
-    idx = np.r_[0:3, 6:9]
-    C = a.P[np.ix_(idx, idx)] + b.P[np.ix_(idx, idx)]
+    Rb = b.R
+    d = np.array([a.p[0] - b.p[0], a.p[1] - b.p[1], a.p[2] - b.p[2]]
+                 + list(scalar.rotation_vector(scalar.matmul3(
+                     a.R, (Rb[0], Rb[3], Rb[6], Rb[1], Rb[4], Rb[7], Rb[2], Rb[5], Rb[8])))))
+    C = a.pose_covariance() + b.pose_covariance()
     try:
         return float(d @ np.linalg.solve(C, d)) < 1.0
     except np.linalg.LinAlgError:

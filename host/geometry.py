@@ -48,25 +48,34 @@ def rotations_from_vectors(v: np.ndarray) -> np.ndarray:
 
 def quaternion_from_rotation(rotation: np.ndarray) -> np.ndarray:
     """Unit quaternion (w, x, y, z) with w >= 0 of a rotation matrix (Shepperd's stable branch choice)."""
-    r = np.asarray(rotation, float)
-    trace = r[0, 0] + r[1, 1] + r[2, 2]
-    diag = (trace, r[0, 0], r[1, 1], r[2, 2])
-    k = int(np.argmax(diag))
+    return quaternion_of(np.asarray(rotation, float).ravel().tolist())
+
+
+def quaternion_of(R) -> np.ndarray:
+    """quaternion_from_rotation of a rotation given as 9 floats, row-major."""
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = R
+    trace = r00 + r11 + r22
+    # The largest of (trace, r00, r11, r22) picks the branch; the first one on ties, as argmax.
+    k, big = 0, trace
+    for i, d in ((1, r00), (2, r11), (3, r22)):
+        if d > big:
+            k, big = i, d
     if k == 0:
         s = 2.0 * math.sqrt(max(1.0 + trace, 0.0))
-        q = (0.25 * s, (r[2, 1] - r[1, 2]) / s, (r[0, 2] - r[2, 0]) / s, (r[1, 0] - r[0, 1]) / s)
+        q = (0.25 * s, (r21 - r12) / s, (r02 - r20) / s, (r10 - r01) / s)
     elif k == 1:
-        s = 2.0 * math.sqrt(max(1.0 + r[0, 0] - r[1, 1] - r[2, 2], 0.0))
-        q = ((r[2, 1] - r[1, 2]) / s, 0.25 * s, (r[0, 1] + r[1, 0]) / s, (r[0, 2] + r[2, 0]) / s)
+        s = 2.0 * math.sqrt(max(1.0 + r00 - r11 - r22, 0.0))
+        q = ((r21 - r12) / s, 0.25 * s, (r01 + r10) / s, (r02 + r20) / s)
     elif k == 2:
-        s = 2.0 * math.sqrt(max(1.0 + r[1, 1] - r[0, 0] - r[2, 2], 0.0))
-        q = ((r[0, 2] - r[2, 0]) / s, (r[0, 1] + r[1, 0]) / s, 0.25 * s, (r[1, 2] + r[2, 1]) / s)
+        s = 2.0 * math.sqrt(max(1.0 + r11 - r00 - r22, 0.0))
+        q = ((r02 - r20) / s, (r01 + r10) / s, 0.25 * s, (r12 + r21) / s)
     else:
-        s = 2.0 * math.sqrt(max(1.0 + r[2, 2] - r[0, 0] - r[1, 1], 0.0))
-        q = ((r[1, 0] - r[0, 1]) / s, (r[0, 2] + r[2, 0]) / s, (r[1, 2] + r[2, 1]) / s, 0.25 * s)
-    q = np.array(q)
-    q /= np.linalg.norm(q)
-    return -q if q[0] < 0 else q
+        s = 2.0 * math.sqrt(max(1.0 + r22 - r00 - r11, 0.0))
+        q = ((r10 - r01) / s, (r02 + r20) / s, (r12 + r21) / s, 0.25 * s)
+    n = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+    if q[0] < 0:
+        n = -n
+    return np.array((q[0] / n, q[1] / n, q[2] / n, q[3] / n))
 
 
 def rotation_from_quaternion(q) -> np.ndarray:

@@ -10,16 +10,18 @@ from __future__ import annotations
 
 import itertools
 import math
+import weakref
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 
-from host.geometry import bearings, quaternion_from_rotation, rotation_angle, rotation_vector
+from host.geometry import bearings, quaternion_from_rotation, rotation_angle
 from host.measurement import ANGLE_RESOLUTION, IDEAL, Calibration, wrap
-from host.solvers.p3p import p3p, p3p_batch
+from host.solvers import scalar
+from host.solvers.p3p import object_frame, p3p_batch_components, p3p_floats
 from host.solvers.paper import paper_pose
-from host.solvers.refine import _residuals, angle_jacobian, refine_batch
-from host.solvers.refine import refine as gauss_newton   # keeps host.solvers.refine the module
+from host.solvers.refine import angle_jacobian, refine_batch
 from protocol.constellation import Constellation
 
 METHODS = ("auto", "p3p", "refine", "paper")
@@ -45,15 +47,35 @@ class Candidate:
 
 @dataclass(frozen=True, eq=False)
 class PoseSolution:
-    """A solved pose; ``candidates`` holds every physically valid solution, best (this one) first."""
+    """A solved pose; ``candidates`` holds every physically valid solution, best (this one) first;
+    ``covariance`` is 6×6 over (position, base-frame rotation vector), or None. Those two are
+    built when first read (most callers need neither)."""
 
     rotation: np.ndarray
     position: np.ndarray
-    candidates: tuple[Candidate, ...]
-    covariance: np.ndarray | None   # 6x6 over (position, base-frame rotation vector), or None
     rms_residual: float             # radians, over every seen angle
     ambiguous: bool                 # True when nothing decided between several valid candidates
     method: str = field(default="auto")
+    others: tuple = field(default=(), repr=False)         # the other candidates: (R 9-tuple, p, rms)
+    normal: tuple | None = field(default=None, repr=False)   # packed JᵀJ at the pose, or None
+    sigma: float = field(default=ANGLE_RESOLUTION, repr=False)
+
+    @cached_property
+    def candidates(self) -> tuple[Candidate, ...]:
+        """Every physically valid solution, best (this one) first."""
+        best = Candidate(self.rotation, self.position, self.rms_residual)
+        return (best,) + tuple(Candidate(np.array(R).reshape(3, 3), np.array(p), rms)
+                               for R, p, rms in self.others)
+
+    @cached_property
+    def covariance(self) -> np.ndarray | None:
+        """σ² (JᵀJ)⁻¹ at the pose (6×6), or None when it does not exist."""
+        if self.normal is None:
+            return None
+        try:
+            return scalar.covariance(self.normal, self.sigma)
+        except np.linalg.LinAlgError:
+            return None
 
     @property
     def quaternion(self) -> np.ndarray:
@@ -73,17 +95,26 @@ def constellation_arrays(constellation) -> tuple[np.ndarray, np.ndarray | None]:
 
 
 def _pose_of(previous):
+    """previous (a pose with .rotation and .position, or (R, p)) as (R 9-tuple, p 3-tuple), or None."""
     if previous is None:
         return None
     if hasattr(previous, "rotation") and hasattr(previous, "position"):
-        return np.asarray(previous.rotation, float), np.asarray(previous.position, float)
-    R, p = previous
-    return np.asarray(R, float), np.asarray(p, float)
+        R, p = previous.rotation, previous.position
+    else:
+        R, p = previous
+    return tuple(np.asarray(R, float).ravel().tolist()), tuple(np.asarray(p, float).tolist())
 
 
 def pose_distance(a, b, length: float) -> float:
     """A distance between poses (R, p): metres of position plus rotation angle times ``length``."""
     return float(np.linalg.norm(a[1] - b[1])) + length * rotation_angle(a[0], b[0])
+
+
+def _distance(R, p, prev, length: float) -> float:
+    """pose_distance in floats, poses as (R 9-tuple, p 3-tuple)."""
+    q = prev[1]
+    return (math.sqrt((p[0] - q[0]) ** 2 + (p[1] - q[1]) ** 2 + (p[2] - q[2]) ** 2)
+            + length * scalar.rotation_angle(R, prev[0]))
 
 
 def faces_base(rotation, position, points, normals, seen) -> bool:
@@ -96,24 +127,63 @@ def faces_base(rotation, position, points, normals, seen) -> bool:
     return bool((d[seen] < 0.0).all())
 
 
-def _bearing(az: float, el: float) -> list[float]:
-    """geometry.bearings for one sensor, in plain floats."""
-    sa, se = math.sin(az), math.sin(el)
-    d = (math.cos(az) * se, sa * se, sa * math.cos(el))
-    n = math.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
-    return [d[0] / n, d[1] / n, d[2] / n]
+class _Prepared:
+    """What solve_pose needs of a constellation, computed once: positions and normals as floats,
+    n · s per sensor, the radius, and the best triple (and its P3P object frame) for each set of
+    complete sensors."""
+
+    __slots__ = ("points", "pts", "nrm", "ns", "radius", "triples", "frames", "__weakref__")
+
+    def __init__(self, points, normals):
+        self.points = points
+        self.pts = [tuple(s) for s in points.tolist()]
+        self.nrm = None if normals is None else [tuple(n) for n in normals.tolist()]
+        self.ns = None if normals is None else [
+            n[0] * s[0] + n[1] * s[1] + n[2] * s[2] for n, s in zip(self.nrm, self.pts)]
+        self.radius = float(np.max(np.linalg.norm(points - points.mean(axis=0), axis=1)))
+        self.triples: dict[tuple, list] = {}
+        self.frames: dict[tuple, object] = {}    # p3p.object_frame of each triple used
+
+    def best_triple(self, complete: tuple) -> list:
+        """Indices of the complete triple with the largest object-frame triangle (best conditioned)."""
+        tri = self.triples.get(complete)
+        if tri is None:
+            tri = self.triples[complete] = _best_triple(self.pts, complete)
+            i, j, k = tri
+            self.frames[complete] = object_frame(self.pts[i], self.pts[j], self.pts[k])
+        return tri
+
+    def faces(self, R, t, seen) -> bool:
+        """faces_base for a pose in floats."""
+        if self.nrm is None:
+            return True
+        rx = R[0] * t[0] + R[3] * t[1] + R[6] * t[2]
+        ry = R[1] * t[0] + R[4] * t[1] + R[7] * t[2]
+        rz = R[2] * t[0] + R[5] * t[1] + R[8] * t[2]
+        for i in seen:
+            n = self.nrm[i]
+            if not self.ns[i] + n[0] * rx + n[1] * ry + n[2] * rz < 0.0:
+                return False
+        return True
 
 
-def _radius(points) -> float:
-    return float(np.max(np.linalg.norm(points - points.mean(axis=0), axis=1)))
+# Constellations are frozen, so their derived constants can be kept as long as they live.
+_PREPARED: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
-def _best_triple(points, complete):
-    """Indices of the complete triple with the largest object-frame triangle (best conditioned)."""
-    idx = np.flatnonzero(complete).tolist()
+def _prepared(constellation) -> _Prepared:
+    if isinstance(constellation, Constellation):
+        prep = _PREPARED.get(constellation)
+        if prep is None:
+            prep = _PREPARED[constellation] = _Prepared(*constellation_arrays(constellation))
+        return prep
+    return _Prepared(*constellation_arrays(constellation))   # a plain array may change: no cache
+
+
+def _best_triple(pts, complete):
+    idx = [i for i, c in enumerate(complete) if c]
     if len(idx) == 3:
         return idx
-    pts = points.tolist()
     best, best_area = None, -1.0
     for tri in itertools.combinations(idx, 3):
         a, b, c = (pts[i] for i in tri)
@@ -135,6 +205,10 @@ def _check_angles(azimuth, elevation, n):
     return az, el
 
 
+def _array_pose(R, p):
+    return np.array(R).reshape(3, 3), np.array(p)
+
+
 def solve_pose(azimuth, elevation, constellation, *, previous=None, method: str = "auto",
                calibration: Calibration | None = None, sigma: float = ANGLE_RESOLUTION,
                rng: np.random.Generator | None = None) -> PoseSolution:
@@ -152,84 +226,89 @@ def solve_pose(azimuth, elevation, constellation, *, previous=None, method: str 
     if not sigma > 0:
         raise ValueError(f"sigma is {sigma!r}; must be > 0 radians")
     cal = IDEAL if calibration is None else calibration
-    points, normals = constellation_arrays(constellation)
-    az, el = _check_angles(azimuth, elevation, len(points))
-    fin_az, fin_el = np.isfinite(az), np.isfinite(el)
-    seen = fin_az | fin_el
-    complete = fin_az & fin_el
-    n_angles = int(fin_az.sum() + fin_el.sum())
+    model = scalar.plane_model(cal)
+    prep = _prepared(constellation)
+    az, el = _check_angles(azimuth, elevation, len(prep.pts))
+    azl, ell = az.tolist(), el.tolist()
+    isfinite = math.isfinite
+    obs, seen, complete = [], [], []
+    for i, (s, a, e) in enumerate(zip(prep.pts, azl, ell)):
+        fa, fe = isfinite(a), isfinite(e)
+        complete.append(fa and fe)
+        if fa or fe:
+            seen.append(i)
+            obs.append((s[0], s[1], s[2], a if fa else None, e if fe else None))
+    n_angles = sum(complete) + len(seen)
+    n_complete = sum(complete)
     prev = _pose_of(previous)
-    length = _radius(points) if prev is not None else 0.0
 
     if method == "paper":
-        if np.count_nonzero(complete) < 3:
-            raise PoseError(f"the paper's method needs 3 sensors seen on both axes, got {np.count_nonzero(complete)}")
+        if n_complete < 3:
+            raise PoseError(f"the paper's method needs 3 sensors seen on both axes, got {n_complete}")
         use = np.flatnonzero(complete)
-        R, p, _, _ = paper_pose(az[use], el[use], points[use],
+        R, p, _, _ = paper_pose(az[use], el[use], prep.points[use],
                                 rng if rng is not None else np.random.default_rng())
-        r, _ = _residuals(R, p, points, az, el, cal)
-        rms = float(np.sqrt(np.mean(r * r)))
-        cand = Candidate(R, p, rms)
-        return PoseSolution(R, p, (cand,), None, rms, False, "paper")
+        rms = math.sqrt(sum(d * d for d in scalar.residuals(tuple(R.ravel().tolist()), tuple(p.tolist()),
+                                                           obs, model)) / n_angles)
+        return PoseSolution(R, p, rms, False, "paper")
 
     if method == "refine":
         if prev is None:
             raise ValueError('method="refine" needs a previous pose to start from')
         if n_angles < 6:
             raise PoseError("Gauss–Newton needs at least 6 seen angles for the 6 unknowns")
-        R, p, rms, h_inv = gauss_newton(prev[0], prev[1], points, az, el, cal, sigma=sigma)
-        cov = sigma * sigma * 0.5 * (h_inv + h_inv.T)
-        return PoseSolution(R, p, (Candidate(R, p, rms),), cov, rms, False, "refine")
+        R, p, rms, H = scalar.gauss_newton(prev[0], prev[1], obs, model, sigma)
+        R, p = _array_pose(R, p)
+        return PoseSolution(R, p, rms, False, "refine", normal=H, sigma=sigma)
 
-    if np.count_nonzero(complete) < 3:
-        raise PoseError(f"P3P needs at least 3 sensors seen on both axes, got {np.count_nonzero(complete)}")
-    tri = _best_triple(points, complete)
+    if n_complete < 3:
+        raise PoseError(f"P3P needs at least 3 sensors seen on both axes, got {n_complete}")
+    complete = tuple(complete)
+    i, j, k = prep.best_triple(complete)
     # Bearings from the ideal two-plane intersection; offsets and tilt are left to the refinement.
-    y = [_bearing(az[i] - cal.phase[0], el[i] - cal.phase[1]) for i in tri]
-    raw = p3p(y, points[tri])
+    ph0, ph1 = cal.phase
+    raw = p3p_floats(scalar.bearing(azl[i] - ph0, ell[i] - ph1), scalar.bearing(azl[j] - ph0, ell[j] - ph1),
+                     scalar.bearing(azl[k] - ph0, ell[k] - ph1), prep.pts[i], prep.pts[j], prep.pts[k],
+                     prep.frames[complete])
     exact = n_angles == 6 and cal.is_ideal      # 3 sensors, 6 angles, 6 unknowns: P3P is the answer
-    scored = []
-    for R, p in raw:
-        if faces_base(R, p, points, normals, seen):
-            if cal.is_ideal:
-                cost = _ideal_cost(R, p, points, az, el)
-            else:
-                r, _ = _residuals(R, p, points, az, el, cal)
-                cost = float(r @ r)
-            scored.append([cost, R, p])
-    if not scored:
+    valid = [(R, t) for R, t in raw if prep.faces(R, t, seen)]
+    if not valid:
         raise PoseError(f"no physically valid pose: {len(raw)} P3P solution(s), none with every seen "
                         f"sensor facing the base station")
-    scored.sort(key=lambda c: c[0])
     if method == "p3p" or exact:
-        cands = [Candidate(R, p, math.sqrt(c / n_angles)) for c, R, p in scored]
-        h_inv = None
+        scored = sorted(((scalar.cost(R, t, obs, model), R, t) for R, t in valid), key=lambda c: c[0])
+        cands = [(R, t, math.sqrt(c / n_angles), None) for c, R, t in scored]
     else:
-        cands, h_inv = _refine_candidates(scored, points, normals, seen, az, el, cal, sigma, n_angles)
+        # Every candidate is refined or judged by one Gauss–Newton step: its normal equations
+        # are needed anyway, and their rᵀr is the cost that orders the candidates.
+        systems = [(scalar.normal_equations(R, t, obs, model), R, t) for R, t in valid]
+        systems.sort(key=lambda s: s[0][2])
+        cands = _refine_candidates(systems, prep, seen, obs, model, sigma, n_angles)
 
     # Candidates the residuals rule out stay behind; a previous pose orders the rest.
-    best_rms = cands[0].rms_residual
-    plausible = [c for c in cands if not _decided(best_rms, c.rms_residual, n_angles, sigma)]
-    ruled_out = [c for c in cands if c not in plausible]
+    best_rms = cands[0][2]
+    plausible = [c for c in cands if not _decided(best_rms, c[2], n_angles, sigma)]
+    ruled_out = [c for c in cands if not any(c is q for q in plausible)]
+    H = cands[0][3]
     if prev is not None:
-        plausible.sort(key=lambda c: pose_distance((c.rotation, c.position), prev, length))
+        length = prep.radius
+        plausible.sort(key=lambda c: _distance(c[0], c[1], prev, length))
     if plausible[0] is not cands[0]:
-        h_inv = None    # the covariance at hand belongs to another candidate; recomputed below
+        H = None    # the normal equations at hand belong to another candidate; recomputed below
     cands = plausible + ruled_out
     ambiguous = False
     if len(plausible) > 1:
         if prev is not None:
-            d1, d2 = (pose_distance((c.rotation, c.position), prev, length) for c in plausible[:2])
+            d1, d2 = (_distance(c[0], c[1], prev, length) for c in plausible[:2])
             ambiguous = not d1 < 0.5 * d2
         else:
             ambiguous = True
-    best = cands[0]
-    if h_inv is None:
-        _, J = _residuals(best.rotation, best.position, points, az, el, cal)
-        h_inv = _inverse(J.T @ J)
-    cov = None if h_inv is None else sigma * sigma * 0.5 * (h_inv + h_inv.T)
-    return PoseSolution(best.rotation, best.position, tuple(cands), cov,
-                        best.rms_residual, ambiguous, "p3p" if method == "p3p" else "auto")
+    R, t, rms, _ = cands[0]
+    if H is None:
+        H = scalar.normal_equations(R, t, obs, model)[0]
+    R, t = _array_pose(R, t)
+    return PoseSolution(R, t, rms, ambiguous, "p3p" if method == "p3p" else "auto",
+                        others=tuple(c[:3] for c in cands[1:]), normal=H, sigma=sigma)
 
 
 def _decided(rms_best: float, rms_other: float, n_angles: int, sigma: float) -> bool:
@@ -239,68 +318,54 @@ def _decided(rms_best: float, rms_other: float, n_angles: int, sigma: float) -> 
     return (rms_other ** 2 - rms_best ** 2) * n_angles > 25.0 * s * s
 
 
-def _refine_candidates(scored, points, normals, seen, az, el, cal, sigma, n_angles):
+def _refine_candidates(systems, prep, seen, obs, model, sigma, n_angles):
     """Refine the best-scoring candidate, and the others unless one predicted Gauss–Newton step
-    already rules them out (those stay unrefined, with their P3P residual).
-    Returns the candidates best first and (JᵀJ)⁻¹ of the first (None if it was not refined)."""
-    done = []   # (candidate, (JᵀJ)⁻¹ or None)
-    for cost, R, p in scored:
+    already rules them out (those stay unrefined, with their P3P residual). systems: [(normal
+    equations at the candidate, R, p)], by cost. Returns [(R, p, rms, JᵀJ or None if not
+    refined)], best first."""
+    done = []
+    for system, R, p in systems:
+        H, g, c, _ = system
         if done:
             # A runner-up is first judged by the cost one Gauss–Newton step predicts for it, with
             # a margin of 4 in cost; it is refined fully only if that does not rule it out.
-            r, J = _residuals(R, p, points, az, el, cal)
-            g = J.T @ r
-            try:
-                predicted = max(float(r @ r - g @ np.linalg.solve(J.T @ J, g)), 0.0)
-            except np.linalg.LinAlgError:
-                predicted = 0.0
-            if _decided(done[0][0].rms_residual, math.sqrt(predicted / n_angles) / 2.0, n_angles, sigma):
-                done.append((Candidate(R, p, math.sqrt(cost / n_angles)), None))
+            delta = scalar.solve(H, g)
+            predicted = 0.0 if delta is None else max(c - scalar.dot6(g, delta), 0.0)
+            if _decided(done[0][2], math.sqrt(predicted / n_angles) / 2.0, n_angles, sigma):
+                done.append((R, p, math.sqrt(c / n_angles), None))
                 continue
-        R, p, rms, h_inv = gauss_newton(R, p, points, az, el, cal, sigma=sigma)
-        if not faces_base(R, p, points, normals, seen):
+        R, p, rms, H = scalar.gauss_newton(R, p, obs, model, sigma, start=system)
+        if not prep.faces(R, p, seen):
             continue
-        if any(h is not None and _same_minimum(c, R, p, h, sigma) for c, h in done):
+        if any(h is not None and _same_minimum(Rc, pc, h, R, p, sigma) for Rc, pc, _, h in done):
             continue    # two starts that converged to one minimum are one solution
-        done.append((Candidate(R, p, rms), h_inv))
-        done.sort(key=lambda ch: ch[0].rms_residual)
+        done.append((R, p, rms, H))
+        done.sort(key=lambda c: c[2])
     if not done:
         raise PoseError("no physically valid pose after refinement")
-    return [c for c, _ in done], done[0][1]
+    return done
 
 
-def _same_minimum(cand: Candidate, R, p, h_inv, sigma: float) -> bool:
-    """Whether (R, p) lies within one σ of cand in the metric JᵀJ/σ²: one minimum reached twice."""
-    d = np.concatenate([p - cand.position, rotation_vector(R @ cand.rotation.T)])
-    try:
-        return float(d @ np.linalg.solve(h_inv, d)) < sigma * sigma
-    except np.linalg.LinAlgError:
-        return False
+def _same_minimum(Rc, pc, H, R, p, sigma: float) -> bool:
+    """Whether (R, p) lies within one σ of (Rc, pc) in the metric JᵀJ/σ² (H = JᵀJ at the latter):
+    one minimum reached twice."""
+    RcT = (Rc[0], Rc[3], Rc[6], Rc[1], Rc[4], Rc[7], Rc[2], Rc[5], Rc[8])
+    d = (p[0] - pc[0], p[1] - pc[1], p[2] - pc[2]) + scalar.rotation_vector(scalar.matmul3(R, RcT))
+    return scalar.quadratic_form(H, d) < sigma * sigma
 
 
-def _ideal_cost(R, p, points, az, el) -> float:
-    """Sum of squared ideal-model angle residuals over the seen angles, in plain floats."""
-    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = R.tolist()
-    px, py, pz = p.tolist()
-    cost = 0.0
-    for (sx, sy, sz), a, e in zip(points.tolist(), az.tolist(), el.tolist()):
-        X = r00 * sx + r01 * sy + r02 * sz + px
-        Y = r10 * sx + r11 * sy + r12 * sz + py
-        Z = r20 * sx + r21 * sy + r22 * sz + pz
-        if a == a:
-            d = (a - math.atan2(Y, X) + math.pi) % (2 * math.pi) - math.pi
-            cost += d * d
-        if e == e:
-            d = (e - math.atan2(Y, Z) + math.pi) % (2 * math.pi) - math.pi
-            cost += d * d
-    return cost
+def _pick(components, rows, which):
+    """One candidate per row from components (M, 4): (len(rows), 3) or (len(rows), 3, 3)."""
+    out = np.stack([c[rows, which] for c in components], axis=-1)
+    return out.reshape(-1, 3, 3) if len(components) == 9 else out
 
 
-def _inverse(H):
-    try:
-        return np.linalg.inv(H)
-    except np.linalg.LinAlgError:
-        return None
+def _sum_squares(d):
+    """Σ over the last axis of wrapped differences squared, NaN (not seen) counting 0."""
+    if (np.abs(d) > math.pi).any():    # wrapping is slow; rarely needed in (0, π)
+        d = wrap(d)
+    d = np.where(np.isnan(d), 0.0, d)
+    return np.einsum("...n,...n->...", d, d)
 
 
 @dataclass(frozen=True, eq=False)
@@ -348,26 +413,29 @@ def solve_poses(azimuth, elevation, constellation, *, previous=None,
     with np.errstate(all="ignore"):
         y = bearings(np.where(ok[:, None], az[rows, tri], 1.0) - cal.phase[0],
                      np.where(ok[:, None], el[rows, tri], 1.0) - cal.phase[1])
-        R4, t4, v4 = p3p_batch(y, points[tri])                              # (M, 4, ...)
+        Rc, tc, v4 = p3p_batch_components(y, points[tri])                  # components (M, 4)
         v4 &= ok[:, None]
         # Sensor positions and normals of every candidate, as (M, 4, N) components.
-        Rc = [R4[..., i, j][..., None] for i in range(3) for j in range(3)]
-        q = [Rc[3 * i] * points[:, 0] + Rc[3 * i + 1] * points[:, 1] + Rc[3 * i + 2] * points[:, 2]
-             + t4[..., i][..., None] for i in range(3)]
+        Rn = [c[..., None] for c in Rc]
+        q = [Rn[3 * i] * points[:, 0] + Rn[3 * i + 1] * points[:, 1] + Rn[3 * i + 2] * points[:, 2]
+             + tc[i][..., None] for i in range(3)]
         if normals is not None:
-            # Physical validity: every seen sensor faces the base station, (R n) · q < 0.
-            facing = sum((Rc[3 * i] * normals[:, 0] + Rc[3 * i + 1] * normals[:, 1]
-                          + Rc[3 * i + 2] * normals[:, 2]) * q[i] for i in range(3)) < 0.0
+            # Physical validity: every seen sensor faces the base station, (R n) · q < 0, with
+            # (R n) · (R s + t) = n · s + (Rᵀ t) · n as in faces_base.
+            rt = [(Rc[j] * tc[0] + Rc[3 + j] * tc[1] + Rc[6 + j] * tc[2])[..., None] for j in range(3)]
+            facing = (np.einsum("ij,ij->i", normals, points)
+                      + rt[0] * normals[:, 0] + rt[1] * normals[:, 1] + rt[2] * normals[:, 2]) < 0.0
             v4 &= np.all(facing | ~seen[:, None, :], axis=2)
         # Score the unrefined candidates on every seen angle (or by closeness to previous).
-        daz = wrap(az[:, None, :] - np.arctan2(q[1], q[0]) - cal.phase[0])
-        del_ = wrap(el[:, None, :] - np.arctan2(q[1], q[2]) - cal.phase[1])
-        score = np.nansum(daz ** 2, axis=2) + np.nansum(del_ ** 2, axis=2)
+        score = _sum_squares(az[:, None, :] - np.arctan2(q[1], q[0]) - cal.phase[0]) \
+            + _sum_squares(el[:, None, :] - np.arctan2(q[1], q[2]) - cal.phase[1])
         if previous is not None:
             prev_R, prev_p = (np.asarray(a, float) for a in previous)
             length = float(np.max(np.linalg.norm(points - points.mean(axis=0), axis=1)))
-            cosang = (np.einsum("mkij,mij->mk", R4, prev_R) - 1.0) / 2.0
-            dist = np.linalg.norm(t4 - prev_p[:, None], axis=-1) + length * np.arccos(np.clip(cosang, -1, 1))
+            pr = prev_R.reshape(-1, 9)
+            cosang = (sum(Rc[c] * pr[:, c:c + 1] for c in range(9)) - 1.0) / 2.0
+            dist = np.sqrt(sum((tc[i] - prev_p[:, i:i + 1]) ** 2 for i in range(3))) \
+                + length * np.arccos(np.clip(cosang, -1, 1))
             # Candidates whose raw residual is ruled out (5 σ test, a factor 2 margin in rms) go last.
             n_res0 = (np.isfinite(az).sum(1) + np.isfinite(el).sum(1))[:, None]
             best = np.min(np.where(v4, score, np.inf), axis=1, keepdims=True)
@@ -379,7 +447,7 @@ def solve_poses(azimuth, elevation, constellation, *, previous=None,
         n_valid = v4.sum(axis=1)
         idx = np.arange(m)
         first, second = order[:, 0], order[:, 1]
-        R1, p1, rms1 = refine_batch(R4[idx, first], t4[idx, first], points, az, el, cal,
+        R1, p1, rms1 = refine_batch(_pick(Rc, idx, first), _pick(tc, idx, first), points, az, el, cal,
                                     iterations=iterations, sigma=sigma)
         n_res = np.isfinite(az).sum(1) + np.isfinite(el).sum(1)
         ambiguous = n_valid > 1
@@ -396,7 +464,7 @@ def solve_poses(azimuth, elevation, constellation, *, previous=None,
             ambiguous &= need
             rows = np.flatnonzero(need)
             if len(rows):
-                R2, p2, rms2 = refine_batch(R4[rows, second[rows]], t4[rows, second[rows]], points,
+                R2, p2, rms2 = refine_batch(_pick(Rc, rows, second[rows]), _pick(tc, rows, second[rows]), points,
                                             az[rows], el[rows], cal, iterations=iterations, sigma=sigma)
                 swap = rms2 < rms1[rows]
                 same = np.linalg.norm(p2 - p1[rows], axis=1) < 1e-9 * (1.0 + np.linalg.norm(p1[rows], axis=1))

@@ -18,6 +18,9 @@ import math
 import numpy as np
 
 
+_THIRD = 2.0 * math.pi / 3.0
+
+
 def _cubic_root(b: float, c: float, d: float) -> float:
     """One real root of g³ + b g² + c g + d, the outermost (steepest) one, Newton-polished."""
     # Depressed cubic t³ + p t + q with g = t − b/3.
@@ -34,7 +37,12 @@ def _cubic_root(b: float, c: float, d: float) -> float:
         arg = 3.0 * q / (p * m)
         theta = math.acos(max(-1.0, min(1.0, arg))) / 3.0
         # The largest-magnitude of the three roots is the steepest one.
-        t = max((m * math.cos(theta - 2.0 * math.pi * k / 3.0) for k in range(3)), key=abs)
+        t0, t1, t2 = m * math.cos(theta), m * math.cos(theta - _THIRD), m * math.cos(theta - 2.0 * _THIRD)
+        t = t0
+        if abs(t1) > abs(t):
+            t = t1
+        if abs(t2) > abs(t):
+            t = t2
     g = t - b / 3.0
     for _ in range(3):
         f = ((g + b) * g + c) * g + d
@@ -57,12 +65,13 @@ def _quadratic(b: float, c: float):
 
 def _refine_ranges(l1, l2, l3, a12, a13, a23, b12, b13, b23):
     # Newton on λi² + λj² + bij λi λj = aij; stops when a step would not reduce the residual.
+    r1 = l1 * l1 + l2 * l2 + b12 * l1 * l2 - a12
+    r2 = l1 * l1 + l3 * l3 + b13 * l1 * l3 - a13
+    r3 = l2 * l2 + l3 * l3 + b23 * l2 * l3 - a23
+    e = abs(r1) + abs(r2) + abs(r3)
+    tol = 1e-15 * (a12 + a13 + a23)
     for _ in range(4):
-        r1 = l1 * l1 + l2 * l2 + b12 * l1 * l2 - a12
-        r2 = l1 * l1 + l3 * l3 + b13 * l1 * l3 - a13
-        r3 = l2 * l2 + l3 * l3 + b23 * l2 * l3 - a23
-        e = abs(r1) + abs(r2) + abs(r3)
-        if e < 1e-15 * (a12 + a13 + a23):
+        if e < tol:
             break
         v0, v1 = 2 * l1 + b12 * l2, 2 * l2 + b12 * l1
         v3, v5 = 2 * l1 + b13 * l3, 2 * l3 + b13 * l1
@@ -77,9 +86,11 @@ def _refine_ranges(l1, l2, l3, a12, a13, a23, b12, b13, b23):
         s1 = n1 * n1 + n2 * n2 + b12 * n1 * n2 - a12
         s2 = n1 * n1 + n3 * n3 + b13 * n1 * n3 - a13
         s3 = n2 * n2 + n3 * n3 + b23 * n2 * n3 - a23
-        if abs(s1) + abs(s2) + abs(s3) > e:
+        e_new = abs(s1) + abs(s2) + abs(s3)
+        if e_new > e:
             break
-        l1, l2, l3 = n1, n2, n3
+        # The residuals at the accepted point are the next iteration's: no need to recompute.
+        l1, l2, l3, r1, r2, r3, e = n1, n2, n3, s1, s2, s3, e_new
     return l1, l2, l3
 
 
@@ -96,6 +107,12 @@ def p3p(bearings, points) -> list[tuple[np.ndarray, np.ndarray]]:
     and object points (3, 3); up to four, unordered, possibly empty for degenerate input."""
     y1, y2, y3 = np.asarray(bearings, float).tolist()
     x1, x2, x3 = np.asarray(points, float).tolist()
+    return [(np.array(R).reshape(3, 3), np.array(t)) for R, t in p3p_floats(y1, y2, y3, x1, x2, x3)]
+
+
+def p3p_floats(y1, y2, y3, x1, x2, x3, x_inv=None) -> list[tuple[tuple, tuple]]:
+    """p3p on 3-sequences of floats: [(R as a row-major 9-tuple, t 3-tuple)]. ``x_inv``, if given,
+    is object_frame(x1, x2, x3), which depends on the constellation only."""
     c12, c13, c23 = _dot(y1, y2), _dot(y1, y3), _dot(y2, y3)
     b12, b13, b23 = -2.0 * c12, -2.0 * c13, -2.0 * c23
     k12, k13, k23 = _cross(y1, y2), _cross(y1, y3), _cross(y2, y3)
@@ -171,20 +188,32 @@ def p3p(bearings, points) -> list[tuple[np.ndarray, np.ndarray]]:
     if not lambdas:
         return []
     # R maps the object triangle's frame (d12, d13, d12 × d13) onto the base one (e12, e13, e12 × e13).
-    X_inv = _inverse3(d12, d13, _cross(d12, d13))
+    X_inv = object_frame(x1, x2, x3) if x_inv is None else x_inv
     if X_inv is None:
         return []
+    (i00, i01, i02), (i10, i11, i12), (i20, i21, i22) = X_inv
+    x10, x11, x12 = x1
     out = []
     for l1, l2, l3 in lambdas:
-        r1 = (l1 * y1[0], l1 * y1[1], l1 * y1[2])
-        e12 = (r1[0] - l2 * y2[0], r1[1] - l2 * y2[1], r1[2] - l2 * y2[2])
-        e13 = (r1[0] - l3 * y3[0], r1[1] - l3 * y3[1], r1[2] - l3 * y3[2])
-        e3 = _cross(e12, e13)
-        R = [[e12[i] * X_inv[0][j] + e13[i] * X_inv[1][j] + e3[i] * X_inv[2][j] for j in range(3)]
-             for i in range(3)]
-        t = [r1[i] - (R[i][0] * x1[0] + R[i][1] * x1[1] + R[i][2] * x1[2]) for i in range(3)]
-        out.append((np.array(R), np.array(t)))
+        r10, r11, r12 = l1 * y1[0], l1 * y1[1], l1 * y1[2]
+        e0, e1, e2 = r10 - l2 * y2[0], r11 - l2 * y2[1], r12 - l2 * y2[2]
+        f0, f1, f2 = r10 - l3 * y3[0], r11 - l3 * y3[1], r12 - l3 * y3[2]
+        c0, c1, c2 = e1 * f2 - e2 * f1, e2 * f0 - e0 * f2, e0 * f1 - e1 * f0
+        R = (e0 * i00 + f0 * i10 + c0 * i20, e0 * i01 + f0 * i11 + c0 * i21, e0 * i02 + f0 * i12 + c0 * i22,
+             e1 * i00 + f1 * i10 + c1 * i20, e1 * i01 + f1 * i11 + c1 * i21, e1 * i02 + f1 * i12 + c1 * i22,
+             e2 * i00 + f2 * i10 + c2 * i20, e2 * i01 + f2 * i11 + c2 * i21, e2 * i02 + f2 * i12 + c2 * i22)
+        t = (r10 - (R[0] * x10 + R[1] * x11 + R[2] * x12),
+             r11 - (R[3] * x10 + R[4] * x11 + R[5] * x12),
+             r12 - (R[6] * x10 + R[7] * x11 + R[8] * x12))
+        out.append((R, t))
     return out
+
+
+def object_frame(x1, x2, x3):
+    """The inverse of the object triangle's frame (d12, d13, d12 × d13) as rows, None if degenerate."""
+    d12 = (x1[0] - x2[0], x1[1] - x2[1], x1[2] - x2[2])
+    d13 = (x1[0] - x3[0], x1[1] - x3[1], x1[2] - x3[2])
+    return _inverse3(d12, d13, _cross(d12, d13))
 
 
 def _inverse3(c0, c1, c2):
@@ -231,6 +260,13 @@ def _quadratic_batch(b, c):
 def p3p_batch(bearings, points):
     """Vectorised p3p: bearings (M, 3, 3) unit rows, points (M, 3, 3) or (3, 3) →
     rotations (M, 4, 3, 3), positions (M, 4, 3), valid (M, 4)."""
+    R, t, valid = p3p_batch_components(bearings, points)
+    return np.stack(R, axis=-1).reshape(R[0].shape + (3, 3)), np.stack(t, axis=-1), valid
+
+
+def p3p_batch_components(bearings, points):
+    """p3p_batch with its results as components: R as 9 arrays (M, 4) (row-major), t as 3 arrays
+    (M, 4), and valid (M, 4)."""
     y = np.asarray(bearings, float)
     x = np.broadcast_to(np.asarray(points, float), y.shape)
     # Components as contiguous (M,) arrays: far faster than small-axis einsum and cross.
@@ -317,17 +353,23 @@ def p3p_batch(bearings, points):
         e3x = cross(d12, d13)
         Xm = np.stack([np.stack(d12, -1), np.stack(d13, -1), np.stack(e3x, -1)], axis=-1)  # (M,3,3) columns
         X_inv = np.linalg.inv(np.where(np.isfinite(Xm), Xm, 0.0) + np.eye(3) * 1e-300)
+        Xi = [[np.ascontiguousarray(X_inv[:, a, j]) for j in range(3)] for a in range(3)]
+        x1 = Xp[0]
         Rs, ts = [], []
         for l1, l2, l3 in lam:
             r1 = [l1 * c for c in y1]
             e12 = [r1[i] - l2 * y2[i] for i in range(3)]
             e13 = [r1[i] - l3 * y3[i] for i in range(3)]
-            Ym = np.stack([np.stack(e12, -1), np.stack(e13, -1), np.stack(cross(e12, e13), -1)], axis=-1)
-            Rk = Ym @ X_inv
+            e3 = cross(e12, e13)
+            Rk = [e12[i] * Xi[0][j] + e13[i] * Xi[1][j] + e3[i] * Xi[2][j] for i in range(3) for j in range(3)]
             Rs.append(Rk)
-            ts.append(np.stack(r1, -1) - np.einsum("mij,mj->mi", Rk, x[:, 0]))
-        R = np.stack(Rs, axis=1)
-        t = np.stack(ts, axis=1)
+            ts.append([r1[i] - (Rk[3 * i] * x1[0] + Rk[3 * i + 1] * x1[1] + Rk[3 * i + 2] * x1[2])
+                       for i in range(3)])
+        # Components over (M, 4 candidates).
+        R = [np.stack([Rk[c] for Rk in Rs], axis=1) for c in range(9)]
+        t = [np.stack([tk[c] for tk in ts], axis=1) for c in range(3)]
         valid = np.stack(valid, axis=1)
-    valid &= np.all(np.isfinite(R), axis=(-2, -1)) & np.all(np.isfinite(t), axis=-1)
+    for c in R + t:
+        valid &= np.isfinite(c)
     return R, t, valid
+

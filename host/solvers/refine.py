@@ -1,4 +1,5 @@
-"""Gauss–Newton on the angle residuals of every seen sensor, with the plane model.
+"""Gauss–Newton on the angle residuals of every seen sensor, with the plane model: the angle
+Jacobian, and the refinement of M poses at once (one pose at a time: host.solvers.scalar).
 
 Parameters: the object origin p (base frame) and a small rotation vector δθ in the base frame,
 R ← exp(δθ) R. Residual = measured angle − predicted angle (measurement.predict_angles), one per
@@ -11,7 +12,6 @@ import math
 
 import numpy as np
 
-from host.geometry import rotation_from_vector, rotations_from_vectors
 from host.measurement import ANGLE_RESOLUTION, IDEAL, Calibration, predict_angles, wrap
 
 
@@ -33,146 +33,88 @@ def angle_jacobian(rotation, position, points, calibration: Calibration = IDEAL)
     return out
 
 
-def _residuals(rotation, position, points, azimuth, elevation, calibration):
-    """Stacked residuals (K,) and Jacobian (K, 6) over the finite measurements."""
-    if calibration.is_ideal:
-        return _ideal_residuals(rotation, position, points, azimuth, elevation)
-    az_p, j_az, el_p, j_el = angle_jacobian(rotation, position, points, calibration)
-    r = np.concatenate([wrap(azimuth - az_p), wrap(elevation - el_p)])
-    J = np.concatenate([j_az, j_el])
-    seen = np.isfinite(r)
-    if seen.all():
-        return r, J
-    return r[seen], J[seen]
-
-
-def _ideal_residuals(R, p, points, azimuth, elevation):
-    # The ideal plane model in plain floats: for a handful of sensors this is 3x faster than numpy
-    # on (N,)-sized arrays, and it is the inner loop of every solve.
-    # d az = (z × q)·dq / ρ², d el = −(x × q)·dq / ρ², dq = dp + δθ × u with u = R s, so the
-    # rotation columns are u × (k × q) = k (u·q) − q (u·k) (BAC-CAB).
-    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = R.tolist()
-    px, py, pz = p.tolist()
-    res, rows, res_el, rows_el = [], [], [], []
-    atan2 = math.atan2
-    for (sx, sy, sz), a, e in zip(points.tolist(), azimuth.tolist(), elevation.tolist()):
-        ux = r00 * sx + r01 * sy + r02 * sz
-        uy = r10 * sx + r11 * sy + r12 * sz
-        uz = r20 * sx + r21 * sy + r22 * sz
-        X, Y, Z = ux + px, uy + py, uz + pz
-        uq = ux * X + uy * Y + uz * Z
-        if a == a:   # not NaN
-            i = 1.0 / (X * X + Y * Y)
-            rows.append((-Y * i, X * i, 0.0, -uz * X * i, -uz * Y * i, (uq - uz * Z) * i))
-            res.append(a - atan2(Y, X))
-        if e == e:
-            i = 1.0 / (Y * Y + Z * Z)
-            rows_el.append((0.0, Z * i, -Y * i, (ux * X - uq) * i, ux * Y * i, ux * Z * i))
-            res_el.append(e - atan2(Y, Z))
-    r = np.array(res + res_el)
-    # Wrap only when needed: both angles live in (0, π) inside the scan volume.
-    if np.any(np.abs(r) > math.pi):
-        r = wrap(r)
-    return r, np.array(rows + rows_el).reshape(-1, 6)
-
-
-def refine(rotation, position, points, azimuth, elevation, calibration: Calibration = IDEAL,
-           *, sigma: float = ANGLE_RESOLUTION, max_iterations: int = 12):
-    """Least-squares pose from a start near it: (rotation, position, rms_residual, (JᵀJ)⁻¹).
-
-    Each iteration linearises at the current pose; when the next Gauss–Newton step would lower
-    the cost by less than 10⁻² of one noise variance (max of σ² and the fit's own residual
-    variance), i.e. it is under 10 % of a standard deviation, that step is taken without another
-    linearisation and the iteration stops: convergence is quadratic, so what is left is ~1 % of
-    a standard deviation or less. A step that raises the cost is halved, up to 5 times.
-    """
-    R = np.asarray(rotation, float)
-    p = np.asarray(position, float)
-    r, J = _residuals(R, p, points, azimuth, elevation, calibration)
-    k = len(r)
-    if k < 6:
-        raise ValueError(f"refine needs at least 6 seen angles for 6 unknowns, got {k}")
-    cost = float(r @ r)
-    H_inv = None
-    halvings = 0
-    for _ in range(max_iterations):
-        try:
-            H_inv = np.linalg.inv(J.T @ J)
-        except np.linalg.LinAlgError:
-            break
-        g = J.T @ r
-        delta = H_inv @ g
-        decrease = float(g @ delta)
-        if not decrease > 1e-2 * max(sigma * sigma, cost / max(k - 6, 1)):
-            if decrease > 0.0:
-                # Take this last small step without paying for another linearisation.
-                R = rotation_from_vector(delta[3:]) @ R
-                p = p + delta[:3]
-            break
-        while True:
-            R_new = rotation_from_vector(delta[3:]) @ R
-            p_new = p + delta[:3]
-            r_new, J_new = _residuals(R_new, p_new, points, azimuth, elevation, calibration)
-            cost_new = float(r_new @ r_new)
-            if cost_new <= cost or halvings >= 5:
-                break
-            halvings += 1
-            delta = 0.5 * delta
-        if cost_new > cost:
-            break   # no step along the Gauss–Newton direction lowers the cost: at the minimum
-        R, p, r, J, cost = R_new, p_new, r_new, J_new, cost_new
-    if H_inv is None:
-        raise ValueError("refine: the Jacobian is singular (degenerate geometry)")
-    return R, p, math.sqrt(cost / k), H_inv
-
-
-def _batch_residuals(R, p, points, meas, w, calibration, *, jacobian=True):
-    """Residuals (M, 2N) (zero where unseen) and Jacobians laid out (M, 6, 2N) for M poses."""
-    n = points.shape[0]
-    if calibration.is_ideal:
-        # Components as contiguous (M, N) arrays: q = R s + p written out.
-        Rc = np.ascontiguousarray(R.reshape(-1, 9).T)[:, :, None]    # (9, M, 1)
-        s = points.T                                                  # (3, N)
-        u = [Rc[3 * i] * s[0] + Rc[3 * i + 1] * s[1] + Rc[3 * i + 2] * s[2] for i in range(3)]
+def _batch_angles(R, p, points, model, jacobian=True):
+    """For M poses given as components (R: 9 arrays (M,), p: 3 arrays (M,)), per axis the
+    predicted angle (N, M) and, with jacobian, the six Jacobian columns (N, M) over (p, δθ),
+    None where a column is identically zero. Sensors along the first axis, poses along the
+    second: every operation is on contiguous arrays of N·M numbers."""
+    s = [c[:, None] for c in points.T]                                  # 3 × (N, 1)
+    u = [R[3 * i] * s[0] + R[3 * i + 1] * s[1] + R[3 * i + 2] * s[2] for i in range(3)]
+    q = [u[i] + p[i] for i in range(3)]
+    out = []
+    for axis in (0, 1):
+        o = model.o0 if axis == 0 else model.o1
+        t = model.t0 if axis == 0 else model.t1
+        a, b, c = (q[0], q[1], q[2]) if axis == 0 else (q[2], q[1], q[0])
+        if o != (0.0, 0.0, 0.0):
+            a, b, c = ((a - o[0], b - o[1], c - o[2]) if axis == 0 else (a - o[2], b - o[1], c - o[0]))
+        angle = np.arctan2(b, a) + (model.ph0 if axis == 0 else model.ph1)
+        if t != 0.0:
+            rho2 = a * a + b * b
+            rho = np.sqrt(rho2)
+            w = c * t / rho
+            angle = angle + np.arcsin(w)
+        if not jacobian:
+            out.append((angle, None))
+            continue
+        if t == 0.0:
+            i = 1.0 / (a * a + b * b)
+            ga, gb, gc = -b * i, a * i, None
+        else:
+            k = 1.0 / np.sqrt(1.0 - w * w)
+            ga = -b / rho2 - w * k * a / rho2
+            gb = a / rho2 - w * k * b / rho2
+            gc = t * k / rho
+        g = [ga, gb, gc] if axis == 0 else [gc, gb, ga]
+        # Rotation columns u × g, skipping the zero gradient component.
         ux, uy, uz = u
-        X, Y, Z = ux + p[:, 0:1], uy + p[:, 1:2], uz + p[:, 2:3]
-        r = meas - np.concatenate([np.arctan2(Y, X), np.arctan2(Y, Z)], axis=1)
+        gx, gy, gz = g
+        if gz is None:          # ideal azimuth: g = (gx, gy, 0)
+            rot = [-uz * gy, uz * gx, ux * gy - uy * gx]
+        elif gx is None:        # ideal elevation: g = (0, gy, gz)
+            rot = [uy * gz - uz * gy, -ux * gz, ux * gy]
+        else:
+            rot = [uy * gz - uz * gy, uz * gx - ux * gz, ux * gy - uy * gx]
+        out.append((angle, g + rot))
+    return out
+
+
+def _batch_normal(R, p, points, meas, w, model):
+    """Weighted residuals per axis ((N, M) each) and the normal equations of M poses: JᵀJ as a
+    6×6 nested list and Jᵀr as 6 arrays (M,). w: per axis the weights (N, M), 1 where seen and
+    0 where not, or None when all are seen."""
+    axes = _batch_angles(R, p, points, model)
+    H = [[None] * 6 for _ in range(6)]
+    g = [None] * 6
+    res = []
+    for (angle, cols), m, wk in zip(axes, meas, w):
+        r = m - angle
         if np.abs(r).max(initial=0.0) > math.pi:   # wrapping is slow; rarely needed in (0, π)
             r = wrap(r)
-        r *= w
-        if not jacobian:
-            return r, None
-        uq = ux * X + uy * Y + uz * Z
-        ia = w[:, :n] / (X * X + Y * Y)
-        ie = w[:, n:] / (Y * Y + Z * Z)
-        J = np.zeros((len(R), 6, 2 * n))
-        J[:, 0, :n] = -Y * ia
-        J[:, 1, :n] = X * ia
-        J[:, 3, :n] = -uz * X * ia
-        J[:, 4, :n] = -uz * Y * ia
-        J[:, 5, :n] = (uq - uz * Z) * ia
-        J[:, 1, n:] = Z * ie
-        J[:, 2, n:] = -Y * ie
-        J[:, 3, n:] = (ux * X - uq) * ie
-        J[:, 4, n:] = ux * Y * ie
-        J[:, 5, n:] = ux * Z * ie
-        return r, J
-    u = np.matmul(points, np.swapaxes(R, 1, 2))                       # (M, N, 3)
-    q = u + p[:, None, :]
-    az_p, g_az = predict_angles(q, 0, calibration, gradient=True)
-    el_p, g_el = predict_angles(q, 1, calibration, gradient=True)
-    r = wrap(meas - np.concatenate([az_p, el_p], axis=1)) * w
-    if not jacobian:
-        return r, None
-    g = np.concatenate([g_az, g_el], axis=1)
-    J = np.concatenate([g, _cross_rows(np.concatenate([u, u], axis=1), g)], axis=2) * w[..., None]
-    return r, np.swapaxes(J, 1, 2)
+        if wk is not None:     # None: every angle of this axis seen
+            r *= wk
+            cols = [None if c is None else c * wk for c in cols]
+        res.append(r)
+        for i in range(6):
+            if cols[i] is None:
+                continue
+            gi = np.einsum("nm,nm->m", cols[i], r)
+            g[i] = gi if g[i] is None else g[i] + gi
+            for j in range(i + 1):
+                if cols[j] is None:
+                    continue
+                hij = np.einsum("nm,nm->m", cols[i], cols[j])
+                H[i][j] = hij if H[i][j] is None else H[i][j] + hij
+    zero = np.zeros(meas[0].shape[1])
+    H = [[H[max(i, j)][min(i, j)] if H[max(i, j)][min(i, j)] is not None else zero for j in range(6)]
+         for i in range(6)]
+    return res, H, [zero if v is None else v for v in g]
 
 
-def _solve_spd(H, b):
-    """Solve H x = b for M symmetric positive definite 6×6 systems: Cholesky on (M,) arrays."""
-    n = H.shape[-1]
-    h = [[H[:, i, j] for j in range(n)] for i in range(n)]
+def _solve_spd(h, b):
+    """Solve H x = b for M symmetric positive definite 6×6 systems, H as a nested list of (M,)
+    arrays and b as a list of (M,) arrays: Cholesky on the components."""
+    n = len(h)
     L = [[None] * n for _ in range(n)]
     for j in range(n):
         d = h[j][j] - sum(L[j][k] * L[j][k] for k in range(j)) if j else h[j][j]
@@ -183,13 +125,30 @@ def _solve_spd(H, b):
             L[i][j] = v * inv
     y = [None] * n
     for i in range(n):
-        v = b[:, i] - sum(L[i][k] * y[k] for k in range(i)) if i else b[:, i]
+        v = b[i] - sum(L[i][k] * y[k] for k in range(i)) if i else b[i]
         y[i] = v / L[i][i]
     x = [None] * n
     for i in reversed(range(n)):
         v = y[i] - sum(L[k][i] * x[k] for k in range(i + 1, n)) if i < n - 1 else y[i]
         x[i] = v / L[i][i]
-    return np.stack(x, axis=-1)
+    return x
+
+
+def _rotate(R, v):
+    """Components of exp([v]×) R for M poses, R and v as component lists of (M,) arrays."""
+    x, y, z = v
+    t2 = x * x + y * y + z * z
+    t = np.sqrt(t2)
+    small = t2 < 1e-12
+    safe_t = np.where(small, 1.0, t)
+    a = np.where(small, 1.0 - t2 / 6.0, np.sin(safe_t) / safe_t)
+    b = np.where(small, 0.5 - t2 / 24.0, (1.0 - np.cos(safe_t)) / np.where(small, 1.0, t2))
+    bxy, bxz, byz, ax, ay, az = b * x * y, b * x * z, b * y * z, a * x, a * y, a * z
+    E = (1.0 - b * (y * y + z * z), bxy - az, bxz + ay,
+         bxy + az, 1.0 - b * (x * x + z * z), byz - ax,
+         bxz - ay, byz + ax, 1.0 - b * (x * x + y * y))
+    return [E[3 * i] * R[j] + E[3 * i + 1] * R[3 + j] + E[3 * i + 2] * R[6 + j]
+            for i in range(3) for j in range(3)]
 
 
 def refine_batch(rotations, positions, points, azimuth, elevation, calibration: Calibration = IDEAL,
@@ -197,30 +156,55 @@ def refine_batch(rotations, positions, points, azimuth, elevation, calibration: 
     """refine for M poses at once: (R (M,3,3), p (M,3), rms (M,)). Every row gets ``iterations``
     Gauss–Newton steps; rows whose last step was not yet small (the rule of ``refine``) get more,
     up to ``max_iterations``."""
-    R = np.array(rotations, float)
-    p = np.array(positions, float)
-    meas = np.concatenate([azimuth, elevation], axis=1)            # (M, 2N)
-    seen = np.isfinite(meas)
-    meas = np.where(seen, meas, 0.0)
-    w = seen.astype(float)
-    k = seen.sum(axis=1)
-    active = np.arange(len(R))
+    from host.solvers.scalar import plane_model   # host.solvers imports this module first
+
+    model = plane_model(calibration)
+    R = [np.array(c) for c in np.asarray(rotations, float).reshape(-1, 9).T]   # 9 × (M,)
+    p = [np.array(c) for c in np.asarray(positions, float).T]                  # 3 × (M,)
+    meas, w = [], []
+    for angles in (azimuth, elevation):
+        a = np.asarray(angles, float).T                                         # (N, M)
+        seen = np.isfinite(a)
+        meas.append(np.where(seen, a, 0.0))
+        w.append(seen.astype(float))
+    k = sum(wk.sum(axis=0) for wk in w)
+    w = [None if wk.all() else wk for wk in w]
+    active = None                       # None: every row; else the indices still iterating
     for it in range(max_iterations):
-        r, J = _batch_residuals(R[active], p[active], points, meas[active], w[active], calibration)
-        H = np.matmul(J, np.swapaxes(J, 1, 2))
-        b = np.matmul(J, r[..., None])[..., 0]
+        sub = (lambda xs: xs) if active is None else (
+            lambda xs: [None if x is None else x[..., active] for x in xs])
+        Ra, pa = sub(R), sub(p)
+        r, H, b = _batch_normal(Ra, pa, points, sub(meas), sub(w), model)
         # A whisper of damping keeps degenerate rows (they end up invalid) from failing the rest.
-        H += np.eye(6) * (1e-15 * np.trace(H, axis1=1, axis2=2))[:, None, None]
+        damp = 1e-15 * sum(H[i][i] for i in range(6))
+        H = [[H[i][j] + damp if i == j else H[i][j] for j in range(6)] for i in range(6)]
         delta = _solve_spd(H, b)
-        R[active] = np.matmul(rotations_from_vectors(delta[:, 3:]), R[active])
-        p[active] = p[active] + delta[:, :3]
+        Ra = _rotate(Ra, delta[3:])
+        pa = [pa[i] + delta[i] for i in range(3)]
+        if active is None:
+            R, p = Ra, pa
+        else:
+            for full, part in zip(R + p, Ra + pa):
+                full[active] = part
         if it + 1 >= iterations:
-            cost = np.sum(r * r, axis=1)
-            small = np.sum(b * delta, axis=1) < 1e-2 * np.maximum(sigma * sigma,
-                                                                   cost / np.maximum(k[active] - 6, 1))
-            active = active[~small]
+            cost = sum(np.einsum("nm,nm->m", x, x) for x in r)
+            kk = k if active is None else k[active]
+            small = sum(bi * di for bi, di in zip(b, delta)) < 1e-2 * np.maximum(
+                sigma * sigma, cost / np.maximum(kk - 6, 1))
+            rows = np.arange(len(small)) if active is None else active
+            active = rows[~small]
             if not len(active):
                 break
-    r, _ = _batch_residuals(R, p, points, meas, w, calibration, jacobian=False)
-    rms = np.sqrt(np.sum(r * r, axis=1) / np.maximum(k, 1))
-    return R, p, rms
+    rms = np.sqrt(sum(np.einsum("nm,nm->m", rr, rr)
+                      for rr in _batch_residuals(R, p, points, meas, w, model)) / np.maximum(k, 1))
+    return np.stack(R, axis=-1).reshape(-1, 3, 3), np.stack(p, axis=-1), rms
+
+
+def _batch_residuals(R, p, points, meas, w, model):
+    out = []
+    for (angle, _), m, wk in zip(_batch_angles(R, p, points, model, jacobian=False), meas, w):
+        r = m - angle
+        if np.abs(r).max(initial=0.0) > math.pi:
+            r = wrap(r)
+        out.append(r if wk is None else r * wk)
+    return out
