@@ -30,6 +30,7 @@ class PoseRecord:
     flags: int
     latency_s: float         # first sensor crossing of the sweep → its bytes at the host
     seen: tuple[bool, ...] = ()  # per sensor: it saw the laser in that sweep
+    rms_residual: float = math.nan  # the host's angle residual for this pose, rad
 
 
 STAGES = ("sweep_wait", "firmware", "uart", "usb_bridge")
@@ -141,7 +142,7 @@ class Evaluator:
             position_error_m=float(np.linalg.norm(p_est - p_true)),
             orientation_error_rad=rotation_angle(R_est, R_true),
             range_m=float(np.linalg.norm(p_true)), ambiguous=bool(est.ambiguous), flags=int(est.flags),
-            latency_s=latency, seen=tuple(output.seen))
+            latency_s=latency, seen=tuple(output.seen), rms_residual=float(est.rms_residual))
         self.records.append(record)
         self.host_seconds.append(host_s)
         self.last_error_m = record.position_error_m

@@ -71,7 +71,8 @@ class RigRun:
         self.evaluator = Evaluator(self.world, self.boards)
         self.now_ps = 0
         self._wall0 = time.perf_counter()
-        self.listeners: list[Callable[[list], None]] = []
+        self.listeners: list[Callable[[list], None]] = []  # called with each step's PoseRecords
+        self.byte_listeners: list[Callable[[int, int, bytes], None]] = []  # (object, arrival ps, bytes)
         self._command_seq = [0] * len(self.boards)
         self.ptys = []
         if options.pty:
@@ -102,6 +103,8 @@ class RigRun:
             if self.ptys:
                 chunks = self._through_pty(index, chunks, until_ps)
             for arrival_ps, data in chunks:
+                for listener in self.byte_listeners:
+                    listener(index, arrival_ps, data)
                 start = time.perf_counter()
                 outputs = pipeline.feed(data, arrival_ps * 1e-12)
                 host_s = time.perf_counter() - start

@@ -20,9 +20,6 @@ from .parallel import Progress, run_tasks
 from .synthetic import PAPER_RESOLUTION_RAD, Direction, facing_pose, pose_crlb, sensor_points, sensor_range_sigma
 from .table1 import MEAN_ABS_PER_SIGMA, OFF_AXIS, ON_AXIS, PAPER_TABLE1_MM
 
-STEP_PS = 5_000_000_000  # 5 ms of emulated time per loop step
-
-
 @dataclass(frozen=True)
 class ChainConfig:
     """What to run: presets, constellations, lines of sight, ranges, how long each run lasts."""
@@ -83,60 +80,36 @@ def _rig(task: ChainTask):
     return rig_from_table(table, f"chain task {task.index}", seed=seed % 2**63)
 
 
-def _calibration(world_config):
-    """The host calibration that matches the emulated base station's true rotor geometry."""
-    from host.measurement import Calibration
-
-    bs = world_config.base_station
-    return Calibration(offset_r1=bs.azimuth_rotor.axis_offset_m, offset_r2=bs.elevation_rotor.axis_offset_m,
-                       tilt=(bs.azimuth_rotor.fan_tilt_rad, bs.elevation_rotor.fan_tilt_rad))
-
-
 def run_chain_task(task: ChainTask) -> ChainRun:
-    """Run world → board → host for one static object and score the host's poses."""
-    from emulator import World
-    from firmware_model import Board
+    """Run world → board → host for one static object (dualsweep run's own loop) and score its poses."""
+    from dualsweep.run import RigRun, RunOptions
+    from host.geometry import rotation_from_quaternion
     from host.measurement import sweep_angles
-    from host.pipeline import HostPipeline
 
     rig = _rig(task)
-    calibration = _calibration(rig.world)
-    world = World(rig.world, rig.seed)
-    obj = world.objects[0]
-    board = Board(rig.board, sensor_count=obj.constellation.size, device_id=obj.object_id, seed=rig.seed,
-                  nominal_rotor_hz=rig.world.rotor_rate_hz)
-    pipeline = HostPipeline(obj.constellation, rig.host, calibration)
+    runner = RigRun(rig, RunOptions(duration_s=task.config.duration_s))
+    settle_ps = int(round(task.config.settle_s * 1e12))
     sweeps = protocol.Decoder()  # the same bytes, read apart to look at the raw angles
     measured: dict[int, list[np.ndarray]] = {0: [], 1: []}
-    positions = obj.constellation.positions
-    true_rotation, true_position = world.pose_at(obj.object_id, 0)
+
+    def tap(_object: int, arrival_ps: int, data: bytes) -> None:
+        for message in sweeps.feed(data):
+            if arrival_ps >= settle_ps and isinstance(message, protocol.Sweep) and message.period_ticks > 0:
+                measured[message.axis].append(sweep_angles(message, timing=rig.host.timing))
+
+    runner.byte_listeners.append(tap)
+    runner.run()
+    positions = runner.world.objects[0].constellation.positions
+    true_rotation, true_position = runner.world.pose_at(0, 0)
     true_ranges = np.linalg.norm(sensor_points(true_rotation, true_position, positions), axis=1)
-    end_ps = int(round(task.config.duration_s * 1e12))
-    settle_ps = int(round(task.config.settle_s * 1e12))
     errors, rms = [], []
-    now = 0
-    while now < end_ps:
-        now = min(now + STEP_PS, end_ps)
-        edges = world.advance(now)
-        for arrival_ps, data in board.advance(now, edges):
-            if arrival_ps >= settle_ps:
-                for message in sweeps.feed(data):
-                    if isinstance(message, protocol.Sweep) and message.period_ticks > 0:
-                        measured[message.axis].append(sweep_angles(message, timing=rig.host.timing))
-            else:
-                sweeps.feed(data)
-            for out in pipeline.feed(data, arrival_ps * 1e-12):
-                if arrival_ps < settle_ps:
-                    continue
-                est = out.estimate
-                ranges = np.linalg.norm(sensor_points(np.asarray(est.rotation), np.asarray(est.position),
-                                                      positions), axis=1)
-                errors.append(np.abs(ranges - true_ranges).mean())
-                rms.append(est.rms_residual)
-            # The host's GetInfo goes back to the board, as over a real serial line.
-            for command in pipeline.pending_commands():
-                board.write(arrival_ps, protocol.encode(command))
-        world.take_crossings()  # unused here: keeps the world's buffer from growing
+    for record in runner.evaluator.records:
+        if record.time_s * 1e12 < settle_ps:
+            continue
+        rotation = rotation_from_quaternion(np.asarray(record.quaternion))
+        ranges = np.linalg.norm(sensor_points(rotation, np.asarray(record.position), positions), axis=1)
+        errors.append(np.abs(ranges - true_ranges).mean())
+        rms.append(record.rms_residual)
     # rms² averages σ² (2N − 6) / 2N over the 2N angles of a pose with 6 unknowns.
     n_angles = 2 * len(positions)
     residual_sigma = (math.sqrt(np.mean(np.square(rms)) * n_angles / (n_angles - 6))
