@@ -9,7 +9,7 @@ from pathlib import Path
 
 from protocol.constellation import Constellation
 
-from . import chain, table1
+from . import budget, chain, table1
 
 
 def _positive_int(text: str) -> int:
@@ -34,7 +34,7 @@ def _seed(text: str) -> int:
 
 def register(subparsers) -> None:
     """Add `experiment` and its sub-subcommands."""
-    parser = subparsers.add_parser("experiment", help="rerun the paper's evaluation (Table I, Fig. 7)",
+    parser = subparsers.add_parser("experiment", help="rerun the paper's evaluation (Table I, Fig. 7) and the end-to-end budgets",
                                    description=__doc__.split(":")[0] + ".")
     sub = parser.add_subparsers(dest="experiment", metavar="EXPERIMENT", required=True)
     t1 = sub.add_parser(
@@ -69,6 +69,20 @@ def register(subparsers) -> None:
                     help="seed of every run (default %(default)s); same seed, same table")
     ch.add_argument("--quick", action="store_true", help="a small run: 3 ranges, 2 s each")
     ch.set_defaults(func=run_chain)
+    lat = sub.add_parser("latency", help="the latency budget: crossing → host, by stage, for baud, "
+                                         "latency timer and streaming mode",
+                         description="Runs the paper preset through dualsweep run's loop for each setting "
+                                     "and prints latency p50/p99 per laser crossing and each stage's median.")
+    lat.add_argument("--duration", type=float, default=6.0, metavar="S", help="emulated seconds per setting")
+    lat.add_argument("--seed", type=_seed, default=1, help="seed of every run (default 1)")
+    lat.set_defaults(func=run_latency)
+    qu = sub.add_parser("quantisation", help="the ideal chain's position RMSE against the Cramér–Rao bound "
+                                             "of timer quantisation alone",
+                        description="A grid of static quad constellations (ideal preset, frame by frame) "
+                                    "at three places, on and off axis; RMSE against the CRLB for one tick/√12.")
+    qu.add_argument("--objects", type=_positive_int, default=49, metavar="K", help="objects per grid (default 49)")
+    qu.add_argument("--seed", type=_seed, default=1, help="seed (default 1)")
+    qu.set_defaults(func=run_quantisation)
 
 
 def _command_line(args) -> str:
@@ -146,4 +160,19 @@ def run_chain(args) -> int:
         except OSError as exc:
             print(f"cannot write {args.out / 'chain.md'}: {exc.strerror}", file=sys.stderr)
             return 1
+    return 0
+
+
+def run_latency(args) -> int:
+    """Handler of `dualsweep experiment latency`."""
+    if not args.duration > 0:
+        print(f"--duration {args.duration}: must be a positive number of seconds", file=sys.stderr)
+        return 2
+    print(budget.latency_markdown(budget.latency_rows(args.duration, args.seed)))
+    return 0
+
+
+def run_quantisation(args) -> int:
+    """Handler of `dualsweep experiment quantisation`."""
+    print(budget.quantisation_markdown(budget.quantisation_rows(args.objects, seed=args.seed)))
     return 0
