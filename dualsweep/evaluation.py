@@ -12,6 +12,8 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from host.geometry import quaternion_from_rotation
+
 
 @dataclass(frozen=True)
 class PoseRecord:
@@ -60,17 +62,6 @@ class RunSummary:
     def as_dict(self) -> dict:
         """Plain dict for JSON."""
         return asdict(self)
-
-
-def rotation_to_quaternion(R: np.ndarray) -> tuple[float, float, float, float]:
-    """Unit quaternion (w, x, y, z), w >= 0, of a rotation matrix."""
-    w = math.sqrt(max(0.0, 1.0 + R[0, 0] + R[1, 1] + R[2, 2])) / 2
-    x = math.copysign(math.sqrt(max(0.0, 1.0 + R[0, 0] - R[1, 1] - R[2, 2])) / 2, R[2, 1] - R[1, 2])
-    y = math.copysign(math.sqrt(max(0.0, 1.0 - R[0, 0] + R[1, 1] - R[2, 2])) / 2, R[0, 2] - R[2, 0])
-    z = math.copysign(math.sqrt(max(0.0, 1.0 - R[0, 0] - R[1, 1] + R[2, 2])) / 2, R[1, 0] - R[0, 1])
-    q = np.array([w, x, y, z])
-    q /= np.linalg.norm(q)
-    return tuple(float(v) for v in q)
 
 
 def rotation_angle(Ra: np.ndarray, Rb: np.ndarray) -> float:
@@ -138,7 +129,7 @@ class Evaluator:
         record = PoseRecord(
             time_s=t_ps * 1e-12, object_id=output.object_id,
             position=tuple(float(v) for v in p_est), quaternion=tuple(float(v) for v in est.quaternion),
-            true_position=tuple(float(v) for v in p_true), true_quaternion=rotation_to_quaternion(R_true),
+            true_position=tuple(float(v) for v in p_true), true_quaternion=tuple(float(v) for v in quaternion_from_rotation(R_true)),
             position_error_m=float(np.linalg.norm(p_est - p_true)),
             orientation_error_rad=rotation_angle(R_est, R_true),
             range_m=float(np.linalg.norm(p_true)), ambiguous=bool(est.ambiguous), flags=int(est.flags),
