@@ -210,3 +210,32 @@ def test_replay_of_a_file_that_is_not_a_recording(tmp_path):
     path.write_text("{}\n")
     result = run("replay", str(path))
     assert result.returncode == 2 and "not a dualsweep recording" in result.stderr
+
+
+def test_track_view_serves_the_poses(make_board, truth_points):
+    """`track --view`: the live view's state shows the board's object where the host puts it."""
+    import urllib.request
+
+    board, port = make_board(truth_points)
+    board.start()
+    proc = subprocess.Popen(dualsweep("track", "--port", port, "--constellation", "quad", "--duration", "6",
+                                      "--view", "--view-port", "0"), stderr=subprocess.PIPE, text=True)
+    try:
+        url = None
+        for line in proc.stderr:
+            if line.startswith("live view: "):
+                url = line.split(": ", 1)[1].strip()
+                break
+        assert url, "track --view printed no address"
+        deadline = time.monotonic() + 5
+        objects = []
+        while time.monotonic() < deadline and not objects:
+            time.sleep(0.3)
+            state = json.loads(urllib.request.urlopen(url.rstrip("/") + "/state", timeout=2).read())
+            objects = [o for o in state["objects"] if o.get("position")]
+        assert objects, state
+        assert np.linalg.norm(np.array(objects[0]["position"]) - TRUE_POSITION) < 1e-3
+        assert all(objects[0]["seen"])
+    finally:
+        proc.terminate()
+        proc.communicate(timeout=10)
