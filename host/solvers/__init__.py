@@ -19,12 +19,15 @@ import numpy as np
 from host.geometry import bearings, quaternion_from_rotation, rotation_angle
 from host.measurement import ANGLE_RESOLUTION, IDEAL, Calibration, wrap
 from host.solvers import scalar
-from host.solvers.p3p import object_frame, p3p_batch_components, p3p_floats
+from host.solvers.p3p import object_frame, p3p_batch_components, p3p_floats_near
 from host.solvers.paper import paper_pose
-from host.solvers.refine import angle_jacobian, refine_batch
+from host.solvers.refine import angle_jacobian, predicted_cost_batch, refine_batch
 from protocol.constellation import Constellation
 
 METHODS = ("auto", "p3p", "refine", "paper")
+# A complex P3P root pair is tried as a pose when its real part misfits the triangle by at most
+# this many σ of angle (the near-double roots noise makes complex misfit by ~1 σ).
+NEAR_MISFIT = 10.0
 
 
 class PoseError(ValueError):
@@ -265,23 +268,33 @@ def solve_pose(azimuth, elevation, constellation, *, previous=None, method: str 
         raise PoseError(f"P3P needs at least 3 sensors seen on both axes, got {n_complete}")
     complete = tuple(complete)
     i, j, k = prep.best_triple(complete)
-    # Bearings from the ideal two-plane intersection; offsets and tilt are left to the refinement.
-    ph0, ph1 = cal.phase
-    raw = p3p_floats(scalar.bearing(azl[i] - ph0, ell[i] - ph1), scalar.bearing(azl[j] - ph0, ell[j] - ph1),
-                     scalar.bearing(azl[k] - ph0, ell[k] - ph1), prep.pts[i], prep.pts[j], prep.pts[k],
-                     prep.frames[complete])
+    frame = prep.frames[complete]
+    if model.ideal:
+        raw, near = p3p_floats_near(scalar.bearing(azl[i], ell[i]), scalar.bearing(azl[j], ell[j]),
+                                    scalar.bearing(azl[k], ell[k]), prep.pts[i], prep.pts[j],
+                                    prep.pts[k], frame, tolerance=NEAR_MISFIT * sigma)
+    else:
+        raw, near = _calibrated_p3p((i, j, k), azl, ell, model, prep, frame)
     exact = n_angles == 6 and cal.is_ideal      # 3 sensors, 6 angles, 6 unknowns: P3P is the answer
     valid = [(R, t) for R, t in raw if prep.faces(R, t, seen)]
-    if not valid:
-        raise PoseError(f"no physically valid pose: {len(raw)} P3P solution(s), none with every seen "
-                        f"sensor facing the base station")
+    near = [(R, t) for R, t in near if prep.faces(R, t, seen)] if method != "p3p" else []
     if method == "p3p" or exact:
         scored = sorted(((scalar.cost(R, t, obs, model), R, t) for R, t in valid), key=lambda c: c[0])
         cands = [(R, t, math.sqrt(c / n_angles), None) for c, R, t in scored]
+        systems = _near_systems(near, [c for c, _, _ in scored], obs, model, sigma, n_angles)
+        if systems:
+            # The near-double-root poses are no exact fits: refine them, beside the exact ones.
+            systems += [(scalar.normal_equations(R, t, obs, model), R, t, False) for _, R, t in scored]
     else:
         # Every candidate is refined or judged by one Gauss–Newton step: its normal equations
         # are needed anyway, and their rᵀr is the cost that orders the candidates.
-        systems = [(scalar.normal_equations(R, t, obs, model), R, t) for R, t in valid]
+        cands = []
+        systems = [(scalar.normal_equations(R, t, obs, model), R, t, False) for R, t in valid]
+        systems += _near_systems(near, [s[0][2] for s in systems], obs, model, sigma, n_angles)
+    if not cands and not systems:
+        raise PoseError(f"no physically valid pose: {len(raw)} P3P solution(s), none with every seen "
+                        f"sensor facing the base station")
+    if systems:
         systems.sort(key=lambda s: s[0][2])
         cands = _refine_candidates(systems, prep, seen, obs, model, sigma, n_angles)
 
@@ -318,13 +331,52 @@ def _decided(rms_best: float, rms_other: float, n_angles: int, sigma: float) -> 
     return (rms_other ** 2 - rms_best ** 2) * n_angles > 25.0 * s * s
 
 
+def _calibrated_p3p(triple, azl, ell, model, prep, frame):
+    """P3P with displaced rotor axes. A sensor lies on the line where its two fan planes meet,
+    which passes near the origin but not through it, so its bearing from the origin depends on
+    its range. P3P on the lines' directions first; then, for each solution, P3P again on the
+    bearings of the lines' points at that solution's ranges, keeping every solution of those
+    (the branches lie within centimetres, so each one's ranges suit all; near a double root two
+    branches swap). Returns (real solutions, near-double-root poses) as p3p_floats_near."""
+    lines = [scalar.fan_line(azl[i], ell[i], model) for i in triple]
+    pts = [prep.pts[i] for i in triple]
+    out = ([], [])
+    for R, t in itertools.chain(*p3p_floats_near(*(u for _, u in lines), *pts, frame)):
+        ys = []
+        for (sx, sy, sz), line in zip(pts, lines):
+            q = (R[0] * sx + R[1] * sy + R[2] * sz + t[0], R[3] * sx + R[4] * sy + R[5] * sz + t[1],
+                 R[6] * sx + R[7] * sy + R[8] * sz + t[2])
+            ys.append(scalar.line_bearing(line, math.sqrt(q[0] ** 2 + q[1] ** 2 + q[2] ** 2)))
+        for group, sols in zip(out, p3p_floats_near(*ys, *pts, frame)):
+            for Rn, tn in sols:
+                tol = 1e-6 * (1.0 + abs(tn[1]))     # far below the branches' millimetres
+                if not any(math.dist(tn, tk) + prep.radius * scalar.rotation_angle(Rn, Rk) < tol
+                           for Rk, tk in group):
+                    group.append((Rn, tn))
+    return out
+
+
+def _near_systems(near, real_costs, obs, model, sigma, n_angles):
+    """[(normal equations, R, p, True)] of the near-double-root poses worth refining: those whose
+    residual is not already ruled out (5 σ test, a margin of 2 in rms) against the best real P3P
+    solution's (real_costs: their rᵀr)."""
+    if not near:
+        return []
+    costs = [scalar.cost(R, t, obs, model) for R, t in near]
+    best = min(real_costs + costs)
+    best_rms = math.sqrt(best / n_angles)
+    return [(scalar.normal_equations(R, t, obs, model), R, t, True) for (R, t), c in zip(near, costs)
+            if not _decided(best_rms, math.sqrt(c / n_angles) / 2.0, n_angles, sigma)]
+
+
 def _refine_candidates(systems, prep, seen, obs, model, sigma, n_angles):
     """Refine the best-scoring candidate, and the others unless one predicted Gauss–Newton step
     already rules them out (those stay unrefined, with their P3P residual). systems: [(normal
-    equations at the candidate, R, p)], by cost. Returns [(R, p, rms, JᵀJ or None if not
-    refined)], best first."""
+    equations at the candidate, R, p, whether it is a near-double-root pose)], by cost. Returns
+    [(R, p, rms, JᵀJ or None if not refined)], best first."""
     done = []
-    for system, R, p in systems:
+    for system, R0, p0, near in systems:
+        R, p = R0, p0
         H, g, c, _ = system
         if done:
             # A runner-up is first judged by the cost one Gauss–Newton step predicts for it, with
@@ -335,6 +387,10 @@ def _refine_candidates(systems, prep, seen, obs, model, sigma, n_angles):
                 done.append((R, p, math.sqrt(c / n_angles), None))
                 continue
         R, p, rms, H = scalar.gauss_newton(R, p, obs, model, sigma, start=system)
+        if near and math.dist(p, p0) > 0.01 * math.hypot(*p0):
+            # Near a fold the normal equations are nearly singular, and Gauss–Newton can run off
+            # to a far fit; the double root's own pose (within noise of the data) stays instead.
+            R, p, rms, H = R0, p0, math.sqrt(c / n_angles), system[0]
         if not prep.faces(R, p, seen):
             continue
         if any(h is not None and _same_minimum(Rc, pc, h, R, p, sigma) for Rc, pc, _, h in done):
@@ -366,6 +422,42 @@ def _sum_squares(d):
         d = wrap(d)
     d = np.where(np.isnan(d), 0.0, d)
     return np.einsum("...n,...n->...", d, d)
+
+
+def _runner_up(ambiguous, Rc, tc, second, R1, p1, rms1, H1, n_res, points, az, el, cal, sigma, iterations):
+    """solve_pose's rule for the second candidate of the rows where ``ambiguous`` (updated in
+    place, with R1, p1, rms1 where the runner-up wins): refined unless the cost one Gauss–Newton
+    step predicts for it is ruled out (margin 2 in rms); one solution when it converges within
+    1 σ (metric H1 = JᵀJ) of the best; otherwise the 5 σ likelihood-ratio test decides."""
+    rows = np.flatnonzero(ambiguous)
+    if not len(rows):
+        return
+    Rr, pr = _pick(Rc, rows, second[rows]), _pick(tc, rows, second[rows])
+    predicted = predicted_cost_batch(Rr, pr, points, az[rows], el[rows], cal)
+    k = n_res[rows]
+    s = np.maximum(sigma, rms1[rows])
+    need = (predicted / k / 4.0 - rms1[rows] ** 2) * k <= 25.0 * s * s
+    ambiguous[rows[~need]] = False
+    rows, k = rows[need], k[need]
+    if not len(rows):
+        return
+    R2, p2, rms2 = refine_batch(Rr[need], pr[need], points, az[rows], el[rows], cal,
+                                iterations=iterations, sigma=sigma)
+    # Rotation vector of R2 R1ᵀ (only needed small: 'same' also asks for a turn under 90°).
+    D = np.einsum("mij,mkj->mik", R2, R1[rows])
+    w = np.stack([D[:, 2, 1] - D[:, 1, 2], D[:, 0, 2] - D[:, 2, 0], D[:, 1, 0] - D[:, 0, 1]], axis=1)
+    sin = 0.5 * np.linalg.norm(w, axis=1)
+    cos = 0.5 * (np.trace(D, axis1=1, axis2=2) - 1.0)
+    f = np.where(sin > 1e-12, np.arctan2(sin, cos) / np.maximum(2.0 * sin, 1e-300), 0.5)
+    d = np.concatenate([p2 - p1[rows], w * f[:, None]], axis=1)
+    same = (np.einsum("mi,mij,mj->m", d, H1[rows], d) < sigma * sigma) & (cos > 0.0)
+    swap = ~same & (rms2 < rms1[rows])
+    R1[rows[swap]], p1[rows[swap]] = R2[swap], p2[swap]
+    lo = np.where(swap, rms2, rms1[rows])
+    hi = np.where(swap, rms1[rows], rms2)
+    rms1[rows] = lo
+    s = np.maximum(sigma, lo)
+    ambiguous[rows] = ~same & ((hi ** 2 - lo ** 2) * k <= 25.0 * s * s)
 
 
 @dataclass(frozen=True, eq=False)
@@ -447,33 +539,16 @@ def solve_poses(azimuth, elevation, constellation, *, previous=None,
         n_valid = v4.sum(axis=1)
         idx = np.arange(m)
         first, second = order[:, 0], order[:, 1]
-        R1, p1, rms1 = refine_batch(_pick(Rc, idx, first), _pick(tc, idx, first), points, az, el, cal,
-                                    iterations=iterations, sigma=sigma)
+        R1, p1, rms1, H1 = refine_batch(_pick(Rc, idx, first), _pick(tc, idx, first), points, az, el, cal,
+                                        iterations=iterations, sigma=sigma, normal=True)
         n_res = np.isfinite(az).sum(1) + np.isfinite(el).sum(1)
         ambiguous = n_valid > 1
         if previous is not None:
             d = np.sort(score, axis=1)
             ambiguous &= ~(d[:, 0] < 0.5 * d[:, 1])
         else:
-            # As in solve_pose: refine the runner-up only where its raw residual does not already
-            # rule it out by a wide margin, and let the better of the two win.
-            raw2 = np.sqrt(np.where(ambiguous, np.take_along_axis(score, second[:, None], 1)[:, 0], 0.0)
-                           / np.maximum(n_res, 1))
-            s = np.maximum(sigma, rms1)
-            need = ambiguous & (((raw2 / 1000.0) ** 2 - rms1 ** 2) * n_res <= 25.0 * s * s)
-            ambiguous &= need
-            rows = np.flatnonzero(need)
-            if len(rows):
-                R2, p2, rms2 = refine_batch(_pick(Rc, rows, second[rows]), _pick(tc, rows, second[rows]), points,
-                                            az[rows], el[rows], cal, iterations=iterations, sigma=sigma)
-                swap = rms2 < rms1[rows]
-                same = np.linalg.norm(p2 - p1[rows], axis=1) < 1e-9 * (1.0 + np.linalg.norm(p1[rows], axis=1))
-                R1[rows[swap]], p1[rows[swap]] = R2[swap], p2[swap]
-                lo = np.minimum(rms1[rows], rms2)
-                hi = np.maximum(rms1[rows], rms2)
-                rms1[rows] = lo
-                s = np.maximum(sigma, lo)
-                ambiguous[rows] = ~same & ((hi ** 2 - lo ** 2) * n_res[rows] <= 25.0 * s * s)
+            _runner_up(ambiguous, Rc, tc, second, R1, p1, rms1, H1, n_res, points, az, el, cal,
+                       sigma, iterations)
     valid = (n_valid > 0) & np.all(np.isfinite(p1), axis=1) & np.isfinite(rms1)
     return PoseBatch(np.where(valid[:, None], p1, np.nan), np.where(valid[:, None, None], R1, np.nan),
                      np.where(valid, rms1, np.nan), ambiguous & valid, valid)

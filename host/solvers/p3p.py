@@ -7,8 +7,8 @@ the ranges. Up to four real solutions. Two changes for long range, where the bea
 constellation at 5 m are nearly parallel: the squared sines enter as |y_i × y_j|² (no 1 − c²
 cancellation), and the ranges get a few Newton steps on the original equations.
 
-Two forms: ``p3p`` for one problem (plain floats: no small-array overhead) and ``p3p_batch``
-vectorised over M problems. Both return object→base rotations R and positions t with λ_i y_i =
+Two forms: ``p3p`` for one problem (plain floats: no small-array overhead; ``p3p_floats_near``
+also gives the poses of near-double complex roots) and ``p3p_batch`` vectorised over M problems. Both return object→base rotations R and positions t with λ_i y_i =
 R x_i + t.
 """
 from __future__ import annotations
@@ -113,6 +113,16 @@ def p3p(bearings, points) -> list[tuple[np.ndarray, np.ndarray]]:
 def p3p_floats(y1, y2, y3, x1, x2, x3, x_inv=None) -> list[tuple[tuple, tuple]]:
     """p3p on 3-sequences of floats: [(R as a row-major 9-tuple, t 3-tuple)]. ``x_inv``, if given,
     is object_frame(x1, x2, x3), which depends on the constellation only."""
+    return p3p_floats_near(y1, y2, y3, x1, x2, x3, x_inv, tolerance=-1.0)[0]
+
+
+def p3p_floats_near(y1, y2, y3, x1, x2, x3, x_inv=None, tolerance: float = math.inf):
+    """p3p_floats and, second, the poses at the real part of each complex-conjugate pair of roots:
+    (real solutions, near solutions). Noise turns two real solutions near a double root (a
+    near-frontal triangle far away) into such a pair; its real part is then the nearest real
+    pose to both, not an exact fit, for the caller to refine on the angles. Only pairs whose
+    real part misfits the triangle's sides by at most ``tolerance`` (rad) times the range are
+    kept: most complex pairs are far from any real solution."""
     c12, c13, c23 = _dot(y1, y2), _dot(y1, y3), _dot(y2, y3)
     b12, b13, b23 = -2.0 * c12, -2.0 * c13, -2.0 * c23
     k12, k13, k23 = _cross(y1, y2), _cross(y1, y3), _cross(y2, y3)
@@ -122,7 +132,7 @@ def p3p_floats(y1, y2, y3, x1, x2, x3, x_inv=None) -> list[tuple[tuple, tuple]]:
     d23 = (x2[0] - x3[0], x2[1] - x3[1], x2[2] - x3[2])
     a12, a13, a23 = _dot(d12, d12), _dot(d13, d13), _dot(d23, d23)
     if min(a12, a13, a23) == 0.0:
-        return []
+        return [], []
 
     # det(D1 − g D2) = 0, D1 = M12 a23 − M23 a12, D2 = M13 a23 − M23 a13 (the paper's eq. 7).
     blob = c12 * c23 * c13 - 1.0
@@ -131,7 +141,7 @@ def p3p_floats(y1, y2, y3, x1, x2, x3, x_inv=None) -> list[tuple[tuple, tuple]]:
     p1 = a23 * (a13 - a23) * s12 - a12 * a12 * s23 - 2.0 * a12 * (blob * a23 + a13 * s23)
     p0 = a12 * (a12 * s23 - a23 * s12)
     if p3 == 0.0:
-        return []
+        return [], []
     g = _cubic_root(p2 / p3, p1 / p3, p0 / p3)
 
     # The degenerate conic A = D1 − g D2 (symmetric, one eigenvalue 0).
@@ -144,15 +154,15 @@ def p3p_floats(y1, y2, y3, x1, x2, x3, x_inv=None) -> list[tuple[tuple, tuple]]:
     roots = _quadratic(-(A00 + A11 + A22),
                        A00 * A11 + A00 * A22 + A11 * A22 - A01 * A01 - A02 * A02 - A12 * A12)
     if not roots:
-        return []
+        return [], []
     e1, e2 = sorted(roots, key=abs, reverse=True)
     if e1 == 0.0:
-        return []
+        return [], []
     vecs = []
     for e in (e1, e2):
         det = (A00 - e) * (A11 - e) - A01 * A01
         if det == 0.0:
-            return []
+            return [], []
         u0 = (A02 * (e - A11) + A01 * A12) / det
         u1 = (A12 * (e - A00) + A01 * A02) / det
         n = 1.0 / math.sqrt(u0 * u0 + u1 * u1 + 1.0)
@@ -160,7 +170,7 @@ def p3p_floats(y1, y2, y3, x1, x2, x3, x_inv=None) -> list[tuple[tuple, tuple]]:
     v1, v2 = vecs
     v = math.sqrt(max(0.0, -e2 / e1))
 
-    lambdas = []
+    lambdas, near_lambdas = [], []
     for s in (v, -v):
         # (v1 − s v2) · λ = 0, so λ1 = w0 λ2 + w1 λ3.
         den = s * v2[0] - v1[0]
@@ -173,7 +183,9 @@ def p3p_floats(y1, y2, y3, x1, x2, x3, x_inv=None) -> list[tuple[tuple, tuple]]:
             continue
         qb = (a13 * b12 * w1 - a12 * b13 * w0 - 2.0 * w0 * w1 * (a12 - a13)) / qa
         qc = ((a13 - a12) * w0 * w0 + a13 * b12 * w0 + a13) / qa
-        for tau in _quadratic(qb, qc):
+        taus = _quadratic(qb, qc)
+        near = not taus
+        for tau in taus or ((-0.5 * qb,) if tolerance >= 0.0 else ()):
             if tau <= 0.0:
                 continue
             d = a23 / (tau * (b23 + tau) + 1.0)
@@ -182,15 +194,25 @@ def p3p_floats(y1, y2, y3, x1, x2, x3, x_inv=None) -> list[tuple[tuple, tuple]]:
             l2 = math.sqrt(d)
             l3 = tau * l2
             l1 = w0 * l2 + w1 * l3
-            if l1 >= 0.0:
+            if l1 < 0.0:
+                continue
+            if near:
+                # No real root to polish towards; the pose is refined on the angles instead. A
+                # side misfit of δ needs the bearings moved by about δ / range.
+                misfit = max(abs(l1 * l1 + l2 * l2 + b12 * l1 * l2 - a12) / math.sqrt(a12),
+                             abs(l1 * l1 + l3 * l3 + b13 * l1 * l3 - a13) / math.sqrt(a13))
+                if misfit <= 2.0 * tolerance * l2:      # |r| / √a ≈ 2 δ; r23 = 0 by construction
+                    near_lambdas.append((l1, l2, l3))
+            else:
                 lambdas.append(_refine_ranges(l1, l2, l3, a12, a13, a23, b12, b13, b23))
 
+    out_near = [_rigid_pose(l1, l2, l3, y1, y2, y3, x1, x2, x3) for l1, l2, l3 in near_lambdas]
     if not lambdas:
-        return []
+        return [], out_near
     # R maps the object triangle's frame (d12, d13, d12 × d13) onto the base one (e12, e13, e12 × e13).
     X_inv = object_frame(x1, x2, x3) if x_inv is None else x_inv
     if X_inv is None:
-        return []
+        return [], out_near
     (i00, i01, i02), (i10, i11, i12), (i20, i21, i22) = X_inv
     x10, x11, x12 = x1
     out = []
@@ -206,7 +228,37 @@ def p3p_floats(y1, y2, y3, x1, x2, x3, x_inv=None) -> list[tuple[tuple, tuple]]:
              r11 - (R[3] * x10 + R[4] * x11 + R[5] * x12),
              r12 - (R[6] * x10 + R[7] * x11 + R[8] * x12))
         out.append((R, t))
-    return out
+    return out, out_near
+
+
+def _unit_frame(a0, a1, a2, b0, b1, b2):
+    """Rows of the right-handed orthonormal frame with a first and a × b third."""
+    c0, c1, c2 = a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
+    na = 1.0 / math.sqrt(a0 * a0 + a1 * a1 + a2 * a2)
+    nc = 1.0 / math.sqrt(c0 * c0 + c1 * c1 + c2 * c2)
+    a0, a1, a2, c0, c1, c2 = a0 * na, a1 * na, a2 * na, c0 * nc, c1 * nc, c2 * nc
+    return (a0, a1, a2), (c1 * a2 - c2 * a1, c2 * a0 - c0 * a2, c0 * a1 - c1 * a0), (c0, c1, c2)
+
+
+def _rigid_pose(l1, l2, l3, y1, y2, y3, x1, x2, x3):
+    """The rigid pose (R 9-tuple, t) taking x_i near λ_i y_i when the ranges fit only nearly: the
+    triangles' orthonormal frames matched, centroids onto each other."""
+    q1 = (l1 * y1[0], l1 * y1[1], l1 * y1[2])
+    q2 = (l2 * y2[0], l2 * y2[1], l2 * y2[2])
+    q3 = (l3 * y3[0], l3 * y3[1], l3 * y3[2])
+    B = _unit_frame(q1[0] - q2[0], q1[1] - q2[1], q1[2] - q2[2], q1[0] - q3[0], q1[1] - q3[1], q1[2] - q3[2])
+    O = _unit_frame(x1[0] - x2[0], x1[1] - x2[1], x1[2] - x2[2], x1[0] - x3[0], x1[1] - x3[1], x1[2] - x3[2])
+    (b0, b1, b2), (b3, b4, b5), (b6, b7, b8) = B
+    (o0, o1, o2), (o3, o4, o5), (o6, o7, o8) = O
+    R = (b0 * o0 + b3 * o3 + b6 * o6, b0 * o1 + b3 * o4 + b6 * o7, b0 * o2 + b3 * o5 + b6 * o8,
+         b1 * o0 + b4 * o3 + b7 * o6, b1 * o1 + b4 * o4 + b7 * o7, b1 * o2 + b4 * o5 + b7 * o8,
+         b2 * o0 + b5 * o3 + b8 * o6, b2 * o1 + b5 * o4 + b8 * o7, b2 * o2 + b5 * o5 + b8 * o8)
+    cq = [(q1[i] + q2[i] + q3[i]) / 3.0 for i in range(3)]
+    cx = [(x1[i] + x2[i] + x3[i]) / 3.0 for i in range(3)]
+    t = (cq[0] - (R[0] * cx[0] + R[1] * cx[1] + R[2] * cx[2]),
+         cq[1] - (R[3] * cx[0] + R[4] * cx[1] + R[5] * cx[2]),
+         cq[2] - (R[6] * cx[0] + R[7] * cx[1] + R[8] * cx[2]))
+    return R, t
 
 
 def object_frame(x1, x2, x3):

@@ -151,14 +151,9 @@ def _rotate(R, v):
             for i in range(3) for j in range(3)]
 
 
-def refine_batch(rotations, positions, points, azimuth, elevation, calibration: Calibration = IDEAL,
-                 *, iterations: int = 2, sigma: float = ANGLE_RESOLUTION, max_iterations: int = 6):
-    """refine for M poses at once: (R (M,3,3), p (M,3), rms (M,)). Every row gets ``iterations``
-    Gauss–Newton steps; rows whose last step was not yet small (the rule of ``refine``) get more,
-    up to ``max_iterations``."""
-    from host.solvers.scalar import plane_model   # host.solvers imports this module first
-
-    model = plane_model(calibration)
+def _batch_inputs(rotations, positions, azimuth, elevation):
+    """Components of M poses and the measured angles with their seen-weights (see _batch_normal),
+    and the number of seen angles per row."""
     R = [np.array(c) for c in np.asarray(rotations, float).reshape(-1, 9).T]   # 9 × (M,)
     p = [np.array(c) for c in np.asarray(positions, float).T]                  # 3 × (M,)
     meas, w = [], []
@@ -168,13 +163,40 @@ def refine_batch(rotations, positions, points, azimuth, elevation, calibration: 
         meas.append(np.where(seen, a, 0.0))
         w.append(seen.astype(float))
     k = sum(wk.sum(axis=0) for wk in w)
-    w = [None if wk.all() else wk for wk in w]
+    return R, p, meas, [None if wk.all() else wk for wk in w], k
+
+
+def predicted_cost_batch(rotations, positions, points, azimuth, elevation,
+                         calibration: Calibration = IDEAL) -> np.ndarray:
+    """The cost rᵀr (M,) that one Gauss–Newton step from each pose predicts, rᵀr − (Jᵀr)ᵀ δ."""
+    from host.solvers.scalar import plane_model
+
+    R, p, meas, w, _ = _batch_inputs(rotations, positions, azimuth, elevation)
+    r, H, b = _batch_normal(R, p, points, meas, w, plane_model(calibration))
+    delta = _solve_spd(H, b)
+    cost = sum(np.einsum("nm,nm->m", x, x) for x in r)
+    return np.maximum(cost - sum(bi * di for bi, di in zip(b, delta)), 0.0)
+
+
+def refine_batch(rotations, positions, points, azimuth, elevation, calibration: Calibration = IDEAL,
+                 *, iterations: int = 2, sigma: float = ANGLE_RESOLUTION, max_iterations: int = 6,
+                 normal: bool = False):
+    """refine for M poses at once: (R (M,3,3), p (M,3), rms (M,)). Every row gets ``iterations``
+    Gauss–Newton steps; rows whose last step was not yet small (the rule of ``refine``) get more,
+    up to ``max_iterations``. normal=True adds JᵀJ (M,6,6) of each row's last linearisation."""
+    from host.solvers.scalar import plane_model   # host.solvers imports this module first
+
+    model = plane_model(calibration)
+    R, p, meas, w, k = _batch_inputs(rotations, positions, azimuth, elevation)
+    H_last = np.empty((len(k), 6, 6)) if normal else None
     active = None                       # None: every row; else the indices still iterating
     for it in range(max_iterations):
         sub = (lambda xs: xs) if active is None else (
             lambda xs: [None if x is None else x[..., active] for x in xs])
         Ra, pa = sub(R), sub(p)
         r, H, b = _batch_normal(Ra, pa, points, sub(meas), sub(w), model)
+        if normal:
+            H_last[slice(None) if active is None else active] = np.moveaxis(np.array(H), 2, 0)
         # A whisper of damping keeps degenerate rows (they end up invalid) from failing the rest.
         damp = 1e-15 * sum(H[i][i] for i in range(6))
         H = [[H[i][j] + damp if i == j else H[i][j] for j in range(6)] for i in range(6)]
@@ -197,7 +219,8 @@ def refine_batch(rotations, positions, points, azimuth, elevation, calibration: 
                 break
     rms = np.sqrt(sum(np.einsum("nm,nm->m", rr, rr)
                       for rr in _batch_residuals(R, p, points, meas, w, model)) / np.maximum(k, 1))
-    return np.stack(R, axis=-1).reshape(-1, 3, 3), np.stack(p, axis=-1), rms
+    out = np.stack(R, axis=-1).reshape(-1, 3, 3), np.stack(p, axis=-1), rms
+    return out + (H_last,) if normal else out
 
 
 def _batch_residuals(R, p, points, meas, w, model):

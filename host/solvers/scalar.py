@@ -80,13 +80,44 @@ class PlaneModel:
     """A Calibration's constants for the float paths: per rotor the axis point, the signed tangent
     of the tilt (measurement.predict_angles' t) and the phase."""
 
-    __slots__ = ("ideal", "o0", "o1", "t0", "t1", "ph0", "ph1")
+    __slots__ = ("ideal", "o0", "o1", "t0", "t1", "ph0", "ph1", "cs0", "cs1")
 
     def __init__(self, cal: Calibration):
         self.ideal = cal.is_ideal
         self.o0, self.o1 = cal.offset_r1, cal.offset_r2
         self.t0, self.t1 = math.tan(cal.tilt[0]), -math.tan(cal.tilt[1])   # a_2 = −x
         self.ph0, self.ph1 = cal.phase
+        self.cs0 = math.cos(cal.tilt[0]), math.sin(cal.tilt[0])
+        self.cs1 = math.cos(cal.tilt[1]), math.sin(cal.tilt[1])
+
+
+def fan_line(az: float, el: float, model: PlaneModel):
+    """The line on which a sensor seen at (az, el) lies, where its two calibrated fan planes meet:
+    (its point nearest the origin, its unit direction towards y > 0)."""
+    c0, s0 = model.cs0
+    c1, s1 = model.cs1
+    pa, pe = az - model.ph0, el - model.ph1
+    n1 = (-c0 * math.sin(pa), c0 * math.cos(pa), s0)          # measurement.plane, azimuth
+    n2 = (-s1, c1 * math.cos(pe), -c1 * math.sin(pe))         # and elevation
+    d1 = n1[0] * model.o0[0] + n1[1] * model.o0[1] + n1[2] * model.o0[2]
+    d2 = n2[0] * model.o1[0] + n2[1] * model.o1[1] + n2[2] * model.o1[2]
+    u = (n1[1] * n2[2] - n1[2] * n2[1], n1[2] * n2[0] - n1[0] * n2[2], n1[0] * n2[1] - n1[1] * n2[0])
+    uu = u[0] * u[0] + u[1] * u[1] + u[2] * u[2]
+    # x0 = (d1 (n2 × u) + d2 (u × n1)) / |u|²: on both planes and perpendicular to u.
+    a = (n2[1] * u[2] - n2[2] * u[1], n2[2] * u[0] - n2[0] * u[2], n2[0] * u[1] - n2[1] * u[0])
+    b = (u[1] * n1[2] - u[2] * n1[1], u[2] * n1[0] - u[0] * n1[2], u[0] * n1[1] - u[1] * n1[0])
+    x0 = tuple((d1 * a[i] + d2 * b[i]) / uu for i in range(3))
+    n = math.copysign(1.0 / math.sqrt(uu), u[1])
+    return x0, (u[0] * n, u[1] * n, u[2] * n)
+
+
+def line_bearing(line, rng: float) -> tuple:
+    """Unit bearing from the origin of the point of a fan_line at distance rng from the origin."""
+    (x, y, z), (ux, uy, uz) = line
+    s = math.sqrt(max(rng * rng - x * x - y * y - z * z, 0.0))
+    px, py, pz = x + s * ux, y + s * uy, z + s * uz
+    n = math.sqrt(px * px + py * py + pz * pz)
+    return px / n, py / n, pz / n
 
 
 _MODELS: dict[int, tuple[Calibration, PlaneModel]] = {}

@@ -100,8 +100,6 @@ def test_our_solver_meets_the_crlb_at_1x_noise(quick, name, max_range, direction
     assert 0.75 < ours / crlb < 1.3
 
 
-@pytest.mark.xfail(strict=True, reason="host.solvers drops the complex near-truth P3P root pair of a "
-                   "frontal triangle at 5 m instead of refining it: ~1.7x the CRLB (report to host)")
 def test_our_solver_meets_the_crlb_for_the_triangle_at_5m(quick):
     s = quick.find("paper-triangle", "on-axis")
     assert s.error[0, table1.METHODS.index("ours"), -1] / s.crlb[0, -1] < 1.3
