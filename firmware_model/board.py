@@ -8,6 +8,7 @@ from __future__ import annotations
 from collections import deque
 from dataclasses import dataclass
 from fractions import Fraction
+from operator import le
 from typing import Sequence
 
 import numpy as np
@@ -96,26 +97,33 @@ class Board:
         if until_ps < self.now_ps:
             raise ValueError(f"advance(until_ps={until_ps}): time only moves forward (now {self.now_ps})")
         crystal, chip = self.crystal, self.chip
-        last = self.now_ps
-        for e in edges:
-            t = e.time_ps
-            if not last <= t < until_ps:
-                raise ValueError(f"edge at {t} ps is outside [{self.now_ps}, {until_ps}) or out of order")
-            if e.sensor >= self.sensor_count or e.sensor < 0:
-                raise ValueError(f"edge of sensor {e.sensor}: this board has {self.sensor_count} sensors")
-            last = t
-            chip.pin_change(e.sensor, crystal.cycle_at(t) + 1, 1 if e.rising else 0)
+        if edges:
+            times = [e.time_ps for e in edges]
+            sensors = [e.sensor for e in edges]
+            if not (self.now_ps <= times[0] and times[-1] < until_ps and all(map(le, times, times[1:]))):
+                bad = next(t for t, prev in zip(times, [self.now_ps] + times)
+                           if not prev <= t < until_ps)
+                raise ValueError(f"edge at {bad} ps is outside [{self.now_ps}, {until_ps}) or out of order")
+            if not (0 <= min(sensors) and max(sensors) < self.sensor_count):
+                bad = next(s for s in sensors if not 0 <= s < self.sensor_count)
+                raise ValueError(f"edge of sensor {bad}: this board has {self.sensor_count} sensors")
+            # sampled at the next PCLK edge
+            chip.pin_changes(sensors, [c + 1 for c in crystal.cycles_at(times)],
+                             [1 if e.rising else 0 for e in edges])
         chip.run(crystal.cycle_at(until_ps - 1) + 1 if until_ps > 0 else 0)
         self.now_ps = until_ps
         bridge = self.bridge
         tracing = self._done is not None
         if tracing:
             self._trace_queued()
-        for start, ends, data in chip.tx_chunks:
-            times = crystal.edges_ps(ends)
+        tx = chip.tx
+        scale, byte_sub = tx.scale, tx.byte_sub
+        for start_sub, data in chip.tx_chunks:
+            # each stop bit and the first start bit at the PCLK edge it falls on (rounded up)
+            times = crystal.spaced_edges_ps(start_sub, byte_sub, scale, len(data))
             bridge.push(times, data)
             if tracing:
-                self._trace_line(crystal.edge_ps(start), times)
+                self._trace_line(crystal.edge_ps(-(-start_sub // scale)), times)
         chip.tx_chunks.clear()
         packets = bridge.release(until_ps)
         if tracing:

@@ -8,7 +8,7 @@ what it leaves open (synchroniser depth, wait-state effect, exit cost) is a docu
 """
 from __future__ import annotations
 
-import heapq
+from heapq import heappop, heappush
 
 from .config import BoardConfig
 from .uart import FIFO_BYTES, TxLine
@@ -54,7 +54,7 @@ class Chip:
         self.gpio_ie_at = _NEVER
         self.gpio_ris = 0
         self.tx = TxLine(config.uart_divider())
-        self.tx_chunks: list[tuple[int, list[int], bytes]] = []  # (first start bit, end of each byte, bytes)
+        self.tx_chunks: list[tuple[int, bytes]] = []  # (first start bit in TxLine sub-cycles, bytes)
         self.thre_gen = 0
         self.uart_thre = False
         self.rx_fifo = bytearray()
@@ -62,16 +62,25 @@ class Chip:
         prio = {IRQ_CT32B0: config.timer_irq_priority, IRQ_CT32B1: config.timer_irq_priority,
                 IRQ_CT16B0: config.timer_irq_priority, IRQ_CT16B1: config.timer_irq_priority,
                 IRQ_UART: config.uart_irq_priority, IRQ_PIOINT2: config.gpio_irq_priority}
-        self.prio = prio
-        self.irq_order = sorted(prio, key=lambda irq: (prio[irq], irq))
-        self.irq_timer = {irq: t for t, irq in enumerate(TIMER_IRQ)}
-        self.ws = config.flash_wait_states
-        self.read_cycles = {irq: config.capture_read_cycles for irq in TIMER_IRQ}
+        self.irq_order = sorted(prio, key=lambda irq: (prio[irq], irq))  # the NVIC's service order
+        # per-IRQ tables indexed by IRQ number (the vector table's way, and faster than dicts)
+        size = max(prio) + 1
+        self.prio = [256] * size
+        self.bit = [0] * size                    # the IRQ's bit in `pending`: bit 0 is served first
+        self.timer_of = [-1] * size
+        self.read_cycles = [0] * size
+        for rank, irq in enumerate(self.irq_order):
+            self.prio[irq] = prio[irq]
+            self.bit[irq] = 1 << rank
+        for t, irq in enumerate(TIMER_IRQ):
+            self.timer_of[irq] = t
+            self.read_cycles[irq] = config.capture_read_cycles
         self.read_cycles[IRQ_UART] = UART_READ_CYCLES
         self.read_cycles[IRQ_PIOINT2] = config.gpio_read_cycles
+        self.ws = config.flash_wait_states
         self.jitter_max = config.irq_jitter_cycles
         self._rand = (jitter_seed & 0xFFFFFFFF) or 0x9E3779B9
-        self.pending: set[int] = set()
+        self.pending = 0         # NVIC set-pending bits, in service order (see `bit`)
         self.cur = None          # active handler: [irq, prio, phase, end, entry start, entry end]
         self.saved = []          # preempted handlers: (ctx, remaining cycles)
         self.job_end = _NEVER    # thread mode: the main loop's current job
@@ -131,11 +140,8 @@ class Chip:
 
     def uart_send(self, cycle: int, data: bytes) -> None:
         """Write ``data`` (at most 16 bytes) into the empty TX FIFO at ``cycle``; THRE fires when it empties."""
-        tx = self.tx
-        ends, empty_at = tx.load(cycle, len(data))
-        # the first start bit, at the PCLK edge it falls on (the ends are rounded up alike)
-        start = -(-(tx.free_sub - len(data) * tx.byte_sub) // tx.scale)
-        self.tx_chunks.append((start, ends, data))
+        start_sub, empty_at = self.tx.load(cycle, len(data))
+        self.tx_chunks.append((start_sub, data))
         self.thre_gen += 1
         self._push(empty_at, _THRE, 0, self.thre_gen)
 
@@ -145,35 +151,56 @@ class Chip:
         delay = self.config.sync_delay_cycles if sensor < 4 else self.config.gpio_sync_cycles
         self._push(cycle + delay, _PIN, sensor, level)
 
+    def pin_changes(self, sensors: list[int], cycles: list[int], levels: list[int]) -> None:
+        """pin_change for each (sensor, cycle, level), in time order: the batched form Board uses."""
+        heap, seq = self.heap, self._seq
+        capture, gpio = self.config.sync_delay_cycles, self.config.gpio_sync_cycles
+        for sensor, cycle, level in zip(sensors, cycles, levels):
+            seq += 1
+            heappush(heap, (cycle + (capture if sensor < 4 else gpio), seq, _PIN, sensor, level))
+        self._seq = seq
+
     def rx_byte(self, cycle: int, value: int) -> None:
         """A byte from the host completes its stop bit at ``cycle``."""
         self._push(cycle, _RX, value, 0)
 
     def _push(self, cycle: int, kind: int, a: int, b) -> None:
         self._seq += 1
-        heapq.heappush(self.heap, (cycle, self._seq, kind, a, b))
+        heappush(self.heap, (cycle, self._seq, kind, a, b))
 
     # ---- the engine ----------------------------------------------------------------------------
     def run(self, until: int) -> None:
         """Process every event and CPU step before cycle ``until``, in time order (events first at ties)."""
         heap = self.heap
-        pop = heapq.heappop
         step = self._cpu_step
         event = self._event
+        level, ccr_of, ccr_at, cr0, ir, start, mask = (self.level, self.ccr, self.ccr_at, self.cr0, self.ir,
+                                                      self.start, self.mask)
+        pr1 = self.pr1
+        pend = self._pend
         self._until = until
         while True:
-            ev = heap[0][0] if heap else _NEVER  # a CPU step may have queued an earlier event
             cur = self.cur
             cpu = cur[3] if cur is not None else self.job_end
-            if cpu < ev:
+            if heap and heap[0][0] <= cpu:  # a CPU step may have queued an earlier event
+                x = heap[0][0]
+                if x >= until:
+                    break
+                x, _, kind, a, b = heappop(heap)
+                if kind == _PIN and a < 4:  # the common case, a capture input, inline
+                    level[a] = b
+                    ccr = ccr_of[a]
+                    if ccr & (1 if b else 2) and x >= ccr_at[a]:
+                        cr0[a] = ((x - start[a]) // pr1) & mask[a] if x >= start[a] else 0
+                        if ccr & 4:
+                            ir[a] |= IR_CR0
+                            pend(TIMER_IRQ[a], x)
+                else:
+                    event(x, kind, a, b)
+            else:
                 if cpu >= until:
                     break
                 step(cpu)
-            else:
-                if ev >= until:
-                    break
-                x, _, kind, a, b = pop(heap)
-                event(x, kind, a, b)
         self.now = until
 
     def _event(self, x: int, kind: int, a: int, b) -> None:
@@ -225,17 +252,9 @@ class Chip:
         self._rand = r
         return r % (self.jitter_max + 1)
 
-    def _best_pending(self) -> int | None:
-        pending = self.pending
-        for irq in self.irq_order:
-            if irq in pending:
-                return irq
-        return None
-
     def _pend(self, irq: int, x: int) -> None:
-        self.pending.add(irq)
+        self.pending |= self.bit[irq]
         cur = self.cur
-        p = self.prio[irq]
         if cur is None:
             if self.job_end != _NEVER:  # preempt the main loop
                 self.job_left = self.job_end - x
@@ -244,13 +263,13 @@ class Chip:
             elif self.job_left is None:  # asleep in WFI
                 self._enter(irq, x, ENTRY_CYCLES + self.ws)
             return
+        p = self.prio[irq]
         phase = cur[2]
         if phase == _PRE and x < cur[5]:
             # late arrival during entry: a higher-priority vector is fetched instead; requests of the
             # same cycle are arbitrated as one (equal priority: the lower IRQ number)
             if p < cur[1] or (p == cur[1] and x == cur[4] and irq < cur[0]):
-                self.pending.add(cur[0])
-                self.pending.discard(irq)
+                self.pending = (self.pending | self.bit[cur[0]]) & ~self.bit[irq]
                 read = self.read_cycles[irq]
                 self.handler_cycles += read - (cur[3] - cur[5])
                 cur[0], cur[1], cur[3] = irq, p, cur[5] + read
@@ -265,7 +284,7 @@ class Chip:
 
     def _enter(self, irq: int, x: int, cycles: int) -> None:
         """Take ``irq`` at ``x``: stacking (or tail-chaining) for ``cycles``, then its register read."""
-        self.pending.discard(irq)
+        self.pending &= ~self.bit[irq]
         read = self.read_cycles[irq]
         self.cur = [irq, self.prio[irq], _PRE, x + cycles + read, x, x + cycles]
         self.handler_cycles += cycles + read
@@ -274,15 +293,28 @@ class Chip:
         cur = self.cur
         if cur is None:  # the main loop's job is done
             action, self.job_action, self.job_end = self.job_action, None, _NEVER
-            action(x)
+            if action is not None:
+                action(x)
             self._thread_poll(x)
             return
         phase = cur[2]
         heap = self.heap
         if phase == _PRE:
             irq = cur[0]
-            body = self._snapshot(irq, x)
-            rest = max(1, body - self.read_cycles[irq])
+            t = self.timer_of[irq]
+            if t >= 0:  # a timer handler reads IR, CR0, its pin and CT32B0's TC (the common case, inline)
+                self.pending &= ~self.bit[irq]
+                ir, start0 = self.ir, self.start[0]
+                tir = ir[t]
+                ir[t] = 0
+                body = self.fw.timer_irq(x, t, tir, self.cr0[t], self.level[t],
+                                         ((x - start0) // self.pr1) & 0xFFFFFFFF if x >= start0 else 0,
+                                         ir[0] | (tir if t == 0 else 0))
+            else:
+                body = self._snapshot(irq, x)
+            rest = body - self.read_cycles[irq]
+            if rest < 1:
+                rest = 1
             cur[2], cur[3] = _POST, x + rest
             self.handler_cycles += rest
             x += rest
@@ -290,11 +322,12 @@ class Chip:
                 return
             phase = _POST  # nothing can arrive before the handler ends: finish it now
         if phase == _POST:
-            target = self.saved[-1][0][1] if self.saved else 256
-            best = self._best_pending() if self.pending else None
-            if best is not None and self.prio[best] < target:
-                self._enter(best, x, TAILCHAIN_CYCLES + self.ws)
-                return
+            p = self.pending
+            if p:
+                best = self.irq_order[(p & -p).bit_length() - 1]  # lowest set bit: served first
+                if self.prio[best] < (self.saved[-1][0][1] if self.saved else 256):
+                    self._enter(best, x, TAILCHAIN_CYCLES + self.ws)
+                    return
             self.handler_cycles += EXIT_CYCLES
             done = x + EXIT_CYCLES
             if done < self._until and (not heap or heap[0][0] > done):
@@ -320,28 +353,30 @@ class Chip:
     def _thread_poll(self, x: int) -> None:
         if self.cur is not None or self.job_end != _NEVER or self.job_left is not None:
             return
-        job = self.fw.main_next(x)
-        if job is not None:
-            cost, self.job_action = job
-            self.job_end = x + cost
+        main_next, heap, until = self.fw.main_next, self.heap, self._until
+        while True:
+            job = main_next(x)
+            if job is None:
+                return  # WFI
+            cost, action = job
+            end = x + cost
+            if end >= until or (heap and heap[0][0] <= end):
+                self.job_end, self.job_action = end, action
+                return
+            if action is not None:  # nothing can interrupt this pass: finish it now, look for more work
+                action(end)
+            x = end
 
     def _snapshot(self, irq: int, x: int) -> int:
-        """The handler reads its registers at ``x`` and clears what it saw; returns its body cycles."""
+        """The GPIO or UART handler reads its registers at ``x`` and clears what it saw; returns its body
+        cycles (timer handlers read theirs in _cpu_step)."""
         fw = self.fw
-        tc0 = ((x - self.start[0]) // self.pr1) & 0xFFFFFFFF if x >= self.start[0] else 0
-        t = self.irq_timer.get(irq)
-        if t is not None:
-            ir = self.ir[t]
-            self.ir[t] = 0
-            self.pending.discard(irq)
-            return fw.timer_irq(x, t, ir, self.cr0[t], self.level[t], tc0, self.ir[0] | (ir if t == 0 else 0))
+        self.pending &= ~self.bit[irq]
         if irq == IRQ_PIOINT2:
             mis = self.gpio_ris
             self.gpio_ris = 0
-            self.pending.discard(irq)
-            return fw.gpio_irq(x, mis, self.gpio_levels(), tc0, self.ir[0])
+            return fw.gpio_irq(x, mis, self.gpio_levels(), self.tc(0, x), self.ir[0])
         rx = bytes(self.rx_fifo)
         self.rx_fifo.clear()
         thre, self.uart_thre = self.uart_thre, False
-        self.pending.discard(irq)
         return fw.uart_irq(x, rx, thre)

@@ -53,6 +53,13 @@ class Crystal:
             self._load(time_ps // SEGMENT_PS)
         return self._c0 + (time_ps - self._t0) * self._n // SEGMENT_PS
 
+    def cycles_at(self, times_ps: list[int]) -> list[int]:
+        """cycle_at of each of ``times_ps`` (ascending), fast when they share one segment."""
+        if times_ps and self._t0 <= times_ps[0] and times_ps[-1] < self._t1:
+            t0, c0, n = self._t0, self._c0, self._n
+            return [c0 + (t - t0) * n // SEGMENT_PS for t in times_ps]
+        return [self.cycle_at(t) for t in times_ps]
+
     def edge_ps(self, cycle: int) -> int:
         """Time of PCLK edge number ``cycle`` (the first time at which cycle_at reaches it)."""
         if not self._c0 <= cycle < self._c1:
@@ -65,9 +72,11 @@ class Crystal:
             self._load(k)
         return self._t0 + -(-(cycle - self._c0) * SEGMENT_PS // self._n)
 
-    def edges_ps(self, cycles: list[int]) -> list[int]:
-        """edge_ps of each of ``cycles`` (ascending), fast when they share one segment."""
-        if cycles and self._c0 <= cycles[0] and cycles[-1] < self._c1:
+    def spaced_edges_ps(self, first: int, step: int, scale: int, count: int) -> list[int]:
+        """edge_ps(ceil((first + i * step) / scale)) for i = 1..count: evenly spaced times in 1/scale cycles
+        (the UART's stop bits), one pass when they share a segment."""
+        if self._c0 <= -(-(first + step) // scale) and -(-(first + count * step) // scale) < self._c1:
             t0, c0, n = self._t0, self._c0, self._n
-            return [t0 + -(-(c - c0) * SEGMENT_PS // n) for c in cycles]
-        return [self.edge_ps(c) for c in cycles]
+            # edge_ps(c) = t0 + ceil((c - c0) * SEG / n) with c = ceil(x / scale), both as negated floors
+            return [t0 - (c0 + (-first - i * step) // scale) * SEGMENT_PS // n for i in range(1, count + 1)]
+        return [self.edge_ps(-(-(first + i * step) // scale)) for i in range(1, count + 1)]

@@ -228,10 +228,12 @@ class Firmware:
 
     # ================================================================ main loop
     def main_next(self, x: int):
-        """One pass of the main loop over all pending work: (cycles, completion action), or None (WFI).
+        """One pass of the main loop over all pending work: (cycles, completion action or None), or None (WFI).
 
         Its register writes happen at ``x``; its frames enter the TX ring when the pass ends.
         """
+        if not (self.ring_count or self.window_due or self.timeout_due or self.status_due or self.cmd_queue):
+            return None  # nothing to do: WFI
         cfg = self.cfg
         step = cfg.main_edge_cycles
         self.x = x
@@ -270,7 +272,7 @@ class Firmware:
         if not cost:
             return None
         if not frames:
-            return cost, _nothing
+            return cost, None
         cost += sum(cfg.main_frame_cycles + cfg.main_byte_cycles * len(f[0]) for f in frames)
         return cost, lambda at: self._queue_frames(at, frames)
 
@@ -559,7 +561,3 @@ class Firmware:
             self.chip.rx_overruns = 0
             return Ack(msg.TYPE, msg.seq, **h)
         return Nack(msg.TYPE, msg.seq, NackReason.UNKNOWN_TYPE, **h)  # a board-to-host type sent to the board
-
-
-def _nothing(x: int) -> None:
-    pass

@@ -32,9 +32,11 @@ class SyncSpec:
     def classify(self, w1: int, gap: int, w2: int) -> tuple[int, int, int] | None:
         """(axis, station, bit) of a pulse pair, or None when any of the three is out of every window."""
         axis = self._find(self.p1_width, w1)
+        if axis < 0:  # most pairs are two laser pulses: no need to look further
+            return None
         station = self._find(self.spacing, gap)
         bit = self._find(self.p2_width, w2)
-        if axis < 0 or station < 0 or bit < 0:
+        if station < 0 or bit < 0:
             return None
         return axis, station, bit
 

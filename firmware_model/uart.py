@@ -100,11 +100,11 @@ class TxLine:
         self.byte_sub = int(byte_sub)
         self.free_sub = 0  # when the shift register has sent its last byte
 
-    def load(self, cycle: int, count: int) -> tuple[list[int], int]:
-        """Write ``count`` bytes into the empty FIFO at ``cycle``: their end cycles, and when the FIFO empties."""
+    def load(self, cycle: int, count: int) -> tuple[int, int]:
+        """Write ``count`` bytes into the empty FIFO at ``cycle``: the first start bit in sub-cycles, and the
+        cycle the FIFO empties. Byte i (1..count) ends at sub-cycle start + i * byte_sub, back to back."""
         scale, byte_sub = self.scale, self.byte_sub
         start = max(cycle * scale, self.free_sub)
-        ends = [-(-(start + (i + 1) * byte_sub) // scale) for i in range(count)]
         self.free_sub = start + count * byte_sub
         empty_at = -(-(start + (count - 1) * byte_sub) // scale)  # the last byte moves to the shift register
-        return ends, max(empty_at, cycle)
+        return start, max(empty_at, cycle)

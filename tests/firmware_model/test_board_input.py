@@ -1,0 +1,37 @@
+"""Board.advance refuses edges it cannot take, naming the bad one, and keeps its state when it does."""
+import pytest
+
+from emulator import Edge
+
+from fwtools import board, ps
+
+US_PS = 10**6
+
+
+def test_edges_out_of_the_step_or_out_of_order_are_refused():
+    b = board()
+    b.advance(10 * US_PS, [])
+    with pytest.raises(ValueError, match=r"edge at 5000000 ps is outside \[10000000, 20000000\)"):
+        b.advance(20 * US_PS, [Edge(5 * US_PS, 0, 0, True)])       # before the previous until
+    with pytest.raises(ValueError, match=r"edge at 20000000 ps is outside"):
+        b.advance(20 * US_PS, [Edge(20 * US_PS, 0, 0, True)])      # at until: belongs to the next step
+    with pytest.raises(ValueError, match=r"edge at 12000000 ps .* out of order"):
+        b.advance(20 * US_PS, [Edge(15 * US_PS, 0, 0, True), Edge(12 * US_PS, 0, 0, False)])
+    with pytest.raises(ValueError, match=r"time only moves forward"):
+        b.advance(5 * US_PS, [])
+
+
+@pytest.mark.parametrize("sensor", [-1, 4, 9])
+def test_edges_of_sensors_the_board_lacks_are_refused(sensor):
+    b = board(sensors=4)
+    with pytest.raises(ValueError, match=rf"edge of sensor {sensor}: this board has 4 sensors"):
+        b.advance(20 * US_PS, [Edge(ps(100), 0, 0, True), Edge(ps(200), 0, sensor, True)])
+
+
+def test_a_refused_step_leaves_the_board_as_it_was():
+    good = [Edge(ps(100_000 + 72 * k), 0, k % 4, k % 8 < 4) for k in range(8)]
+    a, b = board(), board()
+    with pytest.raises(ValueError):
+        a.advance(ps(200_000), good + [Edge(ps(150_000), 0, 7, True)])
+    assert a.advance(ps(200_000), good) == b.advance(ps(200_000), good)
+    assert a.handler_cycles == b.handler_cycles > 0
