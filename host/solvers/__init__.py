@@ -221,6 +221,7 @@ def solve_pose(azimuth, elevation, constellation, *, previous=None, method: str 
     closed-form candidates only), "refine" (Gauss–Newton from ``previous``), "paper" (the seed's
     Newton iteration, from random ranges drawn from ``rng``). ``previous`` (a pose with .rotation
     and .position, or (R, p)) orders the candidates by closeness; otherwise they go by residual.
+    A previous pose that was itself ambiguous (``.ambiguous`` true) orders them but decides nothing.
     ``sigma`` is the angle noise (rad) behind ``covariance`` = σ² (JᵀJ)⁻¹; its default is one timer
     tick of the paper's board, 1.309 µrad. Raises PoseError when no pose can be found.
     """
@@ -244,6 +245,8 @@ def solve_pose(azimuth, elevation, constellation, *, previous=None, method: str 
     n_angles = sum(complete) + len(seen)
     n_complete = sum(complete)
     prev = _pose_of(previous)
+    # Closeness to an undecided pick (a solution fed back) would only repeat that pick's arbitrary choice.
+    prev_decides = not getattr(previous, "ambiguous", False)
 
     if method == "paper":
         if n_complete < 3:
@@ -262,7 +265,7 @@ def solve_pose(azimuth, elevation, constellation, *, previous=None, method: str 
             raise PoseError("Gauss–Newton needs at least 6 seen angles for the 6 unknowns")
         R, p, rms, H = scalar.gauss_newton(prev[0], prev[1], obs, model, sigma)
         R, p = _array_pose(R, p)
-        return PoseSolution(R, p, rms, False, "refine", normal=H, sigma=sigma)
+        return PoseSolution(R, p, rms, not prev_decides, "refine", normal=H, sigma=sigma)
 
     if n_complete < 3:
         raise PoseError(f"P3P needs at least 3 sensors seen on both axes, got {n_complete}")
@@ -311,7 +314,7 @@ def solve_pose(azimuth, elevation, constellation, *, previous=None, method: str 
     cands = plausible + ruled_out
     ambiguous = False
     if len(plausible) > 1:
-        if prev is not None:
+        if prev is not None and prev_decides:
             d1, d2 = (_distance(c[0], c[1], prev, length) for c in plausible[:2])
             ambiguous = not d1 < 0.5 * d2
         else:
