@@ -166,7 +166,7 @@ class HostPipeline:
     # -- internals ---------------------------------------------------------------------------------
     def _new_tracker(self, constellation: Constellation):
         if not self.config.filter:
-            return RevolutionSolver(constellation, calibration=self.calibration)
+            return RevolutionSolver(constellation, calibration=self.calibration, sigma=self.config.angle_sigma_rad)
         return PoseTracker(constellation, calibration=self.calibration, gate=self.config.gate_sigma,
                            sigma=self.config.angle_sigma_rad)
 
@@ -356,9 +356,11 @@ class RevolutionSolver:
     """``filter = false``: one independent solve_pose per revolution, on an azimuth sweep and the
     elevation sweep that follows it; the same ``update`` interface as host.filter.PoseTracker."""
 
-    def __init__(self, constellation: Constellation, *, calibration=None, max_pair_gap_s: float = 0.1):
+    def __init__(self, constellation: Constellation, *, calibration=None, max_pair_gap_s: float = 0.1,
+                 sigma: float | None = None):
         self.constellation = constellation
         self.calibration = calibration
+        self.sigma = sigma  # the angle noise: scales the covariance and the ambiguity tests (None: one tick)
         self.max_pair_gap_s = max_pair_gap_s
         self._azimuth: tuple[np.ndarray, float] | None = None
         self._previous = None
@@ -371,8 +373,9 @@ class RevolutionSolver:
         if self._azimuth is None or not 0 <= time_s - self._azimuth[1] <= self.max_pair_gap_s:
             return None
         azimuth, self._azimuth = self._azimuth[0], None
+        options = {} if self.sigma is None else {"sigma": self.sigma}
         sol = solve_pose(azimuth, angles, self.constellation, previous=self._previous,
-                         calibration=self.calibration)
+                         calibration=self.calibration, **options)
         self._previous = sol
         if times_s is not None and np.isfinite(times_s).any():
             time_s = float(np.nanmax(times_s))  # the pose is as of the last crossing, as the filter's
