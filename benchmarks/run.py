@@ -73,7 +73,9 @@ def decoder_rows(runs: int) -> list[dict]:
 
 def solver_rows() -> list[dict]:
     """Solver speed beside poselib's P3P on the same inputs, from benchmarks/solver.py."""
-    return [{"figure": r["what"], "median": _fmt(r["value"], r["unit"]) if r["unit"] else "—"}
+    goals = {"solve_pose, 4 sensors": "≤ 50 µs", "solve_poses, 4 sensors": "≥ 100,000 poses/s"}
+    return [{"figure": r["what"], "median": _fmt(r["value"], r["unit"]) if r["unit"] else "—",
+             "goal": next((g for k, g in goals.items() if r["what"].startswith(k)), "")}
             for r in _sibling("solver").speed_rows(5000)]
 
 
