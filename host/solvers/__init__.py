@@ -389,7 +389,12 @@ def _refine_candidates(systems, prep, seen, obs, model, sigma, n_angles):
             if _decided(done[0][2], math.sqrt(predicted / n_angles) / 2.0, n_angles, sigma):
                 done.append((R, p, math.sqrt(c / n_angles), None))
                 continue
-        R, p, rms, H = scalar.gauss_newton(R, p, obs, model, sigma, start=system)
+        try:
+            R, p, rms, H = scalar.gauss_newton(R, p, obs, model, sigma, start=system)
+        except ValueError:
+            # A start at a degenerate geometry (a fold of the P3P, a sensor grazing a fan plane):
+            # it is one candidate lost, not the whole solve; the others may still be sound.
+            continue
         if near and math.dist(p, p0) > 0.01 * math.hypot(*p0):
             # Near a fold the normal equations are nearly singular, and Gauss–Newton can run off
             # to a far fit; the double root's own pose (within noise of the data) stays instead.

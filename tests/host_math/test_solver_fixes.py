@@ -126,3 +126,29 @@ def test_batch_and_single_agree_on_ambiguity_and_pose(constellation, multiple):
         assert ambiguous.mean() < 0.01          # the raised fourth sensor decides nearly always
     else:
         assert ambiguous.mean() > 0.99          # three sensors: two exact fits, nothing decides
+
+
+def test_one_degenerate_candidate_does_not_fail_the_solve(monkeypatch):
+    """A start at a degenerate geometry makes Gauss–Newton's normal equations singular; that costs
+    one candidate, not the pose (found by `dualsweep experiment table1`, seed 1, which crashed)."""
+    import host.solvers as solvers
+    from host.solvers import scalar
+
+    quad = Constellation.load("quad")
+    position = np.array([0.2, 1.5, 0.1])
+    rotation = facing(position, (0.1, 0.2, 0.0))
+    azimuth, elevation = plane_angles(quad.positions @ rotation.T + position)
+    real = scalar.gauss_newton
+    calls = []
+
+    def first_fails(*args, **kwargs):
+        calls.append(1)
+        if len(calls) == 1:
+            raise ValueError("refine: the Jacobian is singular (degenerate geometry)")
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(scalar, "gauss_newton", first_fails)
+    monkeypatch.setattr(solvers.scalar, "gauss_newton", first_fails)
+    solution = solvers.solve_pose(azimuth, elevation, quad)
+    assert len(calls) >= 2
+    assert np.linalg.norm(np.asarray(solution.position) - position) < 1e-6 or solution.ambiguous
