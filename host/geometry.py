@@ -6,46 +6,6 @@ import math
 import numpy as np
 
 
-def rotation_from_vector(v) -> np.ndarray:
-    """Rotation matrix exp([v]x) of a rotation vector v (axis times angle, radians)."""
-    x, y, z = float(v[0]), float(v[1]), float(v[2])
-    t2 = x * x + y * y + z * z
-    if t2 < 1e-12:
-        # Second-order series: exact to rounding for the small corrections the solvers apply.
-        a, b = 1.0 - t2 / 6.0, 0.5 - t2 / 24.0
-    else:
-        t = math.sqrt(t2)
-        a, b = math.sin(t) / t, (1.0 - math.cos(t)) / t2
-    return np.array([
-        [1.0 - b * (y * y + z * z), b * x * y - a * z, b * x * z + a * y],
-        [b * x * y + a * z, 1.0 - b * (x * x + z * z), b * y * z - a * x],
-        [b * x * z - a * y, b * y * z + a * x, 1.0 - b * (x * x + y * y)],
-    ])
-
-
-def rotations_from_vectors(v: np.ndarray) -> np.ndarray:
-    """Vectorised rotation_from_vector: (..., 3) rotation vectors to (..., 3, 3) matrices."""
-    v = np.asarray(v, float)
-    t2 = np.einsum("...i,...i->...", v, v)
-    t = np.sqrt(t2)
-    small = t2 < 1e-12
-    safe_t = np.where(small, 1.0, t)
-    a = np.where(small, 1.0 - t2 / 6.0, np.sin(safe_t) / safe_t)
-    b = np.where(small, 0.5 - t2 / 24.0, (1.0 - np.cos(safe_t)) / np.where(small, 1.0, t2))
-    x, y, z = v[..., 0], v[..., 1], v[..., 2]
-    out = np.empty(v.shape[:-1] + (3, 3))
-    out[..., 0, 0] = 1.0 - b * (y * y + z * z)
-    out[..., 0, 1] = b * x * y - a * z
-    out[..., 0, 2] = b * x * z + a * y
-    out[..., 1, 0] = b * x * y + a * z
-    out[..., 1, 1] = 1.0 - b * (x * x + z * z)
-    out[..., 1, 2] = b * y * z - a * x
-    out[..., 2, 0] = b * x * z - a * y
-    out[..., 2, 1] = b * y * z + a * x
-    out[..., 2, 2] = 1.0 - b * (x * x + y * y)
-    return out
-
-
 def quaternion_from_rotation(rotation: np.ndarray) -> np.ndarray:
     """Unit quaternion (w, x, y, z) with w >= 0 of a rotation matrix (Shepperd's stable branch choice)."""
     return quaternion_of(np.asarray(rotation, float).ravel().tolist())
@@ -94,12 +54,6 @@ def rotation_angle(a: np.ndarray, b: np.ndarray) -> float:
     return math.acos(min(1.0, max(-1.0, c)))
 
 
-def sweep_angles_of_points(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Ideal sweep-plane angles (azimuth = atan2(y, x), elevation = atan2(y, z)) of base-frame points (..., 3)."""
-    p = np.asarray(points, float)
-    return np.arctan2(p[..., 1], p[..., 0]), np.arctan2(p[..., 1], p[..., 2])
-
-
 def bearings(azimuth, elevation) -> np.ndarray:
     """Unit bearings (..., 3) of ideal sweep-plane angles: the line where the two fan planes meet, y > 0.
 
@@ -118,20 +72,3 @@ def spherical_directions(azimuth, elevation) -> np.ndarray:
     be = np.asarray(elevation, float)
     sb = np.sin(be)
     return np.stack([sb * np.cos(th), sb * np.sin(th), np.cos(be)], axis=-1)
-
-
-def rotation_vector(rotation: np.ndarray) -> np.ndarray:
-    """Rotation vector (axis times angle, |v| <= π) of a rotation matrix: the inverse of rotation_from_vector."""
-    r = np.asarray(rotation, float)
-    w = np.array([r[2, 1] - r[1, 2], r[0, 2] - r[2, 0], r[1, 0] - r[0, 1]])
-    s = 0.5 * np.linalg.norm(w)
-    c = 0.5 * (r[0, 0] + r[1, 1] + r[2, 2] - 1.0)
-    angle = math.atan2(s, c)
-    if s < 1e-8 and c > 0:
-        return 0.5 * w * (1.0 + angle * angle / 6.0)
-    if angle > math.pi - 1e-6:
-        # Near π the antisymmetric part vanishes; take the axis from the symmetric part.
-        k = int(np.argmax(np.diag(r)))
-        axis = (r[:, k] + np.eye(3)[k]) / math.sqrt(2.0 * (1.0 + r[k, k]))
-        return axis * angle
-    return w * (angle / (2.0 * s))

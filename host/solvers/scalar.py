@@ -19,7 +19,7 @@ _TWO_PI = 2.0 * math.pi
 
 
 def rotation_from_vector(x: float, y: float, z: float) -> tuple:
-    """exp([v]×) of a rotation vector as a row-major 9-tuple (geometry.rotation_from_vector)."""
+    """exp([v]×) of a rotation vector (axis times angle, rad) as a row-major 9-tuple."""
     t2 = x * x + y * y + z * z
     if t2 < 1e-12:
         a, b = 1.0 - t2 / 6.0, 0.5 - t2 / 24.0
@@ -48,7 +48,7 @@ def rotation_angle(A, B) -> float:
 
 
 def rotation_vector(R) -> tuple:
-    """Rotation vector (|v| <= π) of a rotation 9-tuple: geometry.rotation_vector in floats."""
+    """Rotation vector (axis times angle, |v| <= π) of a rotation given as a row-major 9-tuple."""
     r0, r1, r2, r3, r4, r5, r6, r7, r8 = R
     wx, wy, wz = r7 - r5, r2 - r6, r3 - r1
     s = 0.5 * math.sqrt(wx * wx + wy * wy + wz * wz)

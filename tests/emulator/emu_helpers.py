@@ -7,7 +7,7 @@ from importlib import resources
 
 import numpy as np
 
-from emulator import World, WorldConfig
+from emulator import WorldConfig
 from emulator.config import ObjectConfig, Static
 from protocol.constellation import Constellation
 

@@ -1,5 +1,4 @@
 """The raw recording format: byte layout by hand, round trip, and files cut short."""
-import json
 import struct
 
 import pytest
