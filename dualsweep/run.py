@@ -1,8 +1,9 @@
 """The emulated rig end to end: world → firmware model → UART bytes → the host code real boards use.
 
 Each object has its own board and its own host pipeline (as each real tracked object is its own
-USB device). The loop advances emulated time in small steps; bytes reach the host at the time the
-USB bridge delivers them, and the host's own processing time is measured and added to latency.
+USB device). The loop advances emulated time in steps; bytes reach the host at the emulated time the
+USB bridge delivers them, so latency is reproducible; the host's own processing is measured on the
+wall clock and reported apart.
 """
 from __future__ import annotations
 
@@ -23,7 +24,7 @@ STEP_PS = 20_000_000_000  # 20 ms of emulated time per loop step; results do not
 
 @dataclass(frozen=True)
 class RunOptions:
-    """How to run a rig: emulated duration, pacing, and where poses go."""
+    """How to run a rig: emulated duration, and whether to pace it or route it through ptys."""
 
     duration_s: float = 10.0
     realtime: bool = False
