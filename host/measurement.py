@@ -88,17 +88,20 @@ def _check_axis(axis: int) -> int:
     return int(axis)
 
 
+_SEEN, _NO_FALL = int(PulseFlags.SEEN), int(PulseFlags.NO_FALL)  # plain ints: IntFlag's & is slow
+
+
 def sweep_ticks(sweep: Sweep, *, timing: str = "centre") -> np.ndarray:
     """Each sensor's crossing time in ticks after the sync (N,), float, NaN where not usable."""
     if timing not in TIMINGS:
         raise ValueError(f"timing is {timing!r}; allowed: {', '.join(TIMINGS)}")
     out = np.full(len(sweep.pulses), np.nan)
     for i, pulse in enumerate(sweep.pulses):
-        if not pulse.flags & PulseFlags.SEEN:
+        if not pulse.flags & _SEEN:
             continue
         if timing == "rising":
             out[i] = pulse.rise
-        elif not pulse.flags & PulseFlags.NO_FALL:
+        elif not pulse.flags & _NO_FALL:
             # The rising edge moves with pulse amplitude (range, incidence), the centre does not.
             # Without a falling edge there is no centre; a rising edge would be biased by half a
             # pulse width (about 1 mrad at 1 m), far beyond the noise, so the sensor is dropped.

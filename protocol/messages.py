@@ -109,7 +109,7 @@ class SensorPulse:
     @property
     def seen(self) -> bool:
         """True when the sensor saw the laser in this sweep."""
-        return bool(self.flags & PulseFlags.SEEN)
+        return bool(self.flags & 1)  # PulseFlags.SEEN, as a plain int: IntFlag's & is slow
 
 
 NOT_SEEN = SensorPulse(0, 0, 0)
