@@ -80,7 +80,12 @@ def rig_from_table(table: dict, source: str = "rig", seed: int | None = None) ->
     board_table = table.pop("board", {})
     host_table = table.pop("host", None)
     try:
-        world = WorldConfig.from_table(table)
+        try:
+            world = WorldConfig.from_table(table)
+        except ValueError as exc:
+            if str(exc).startswith("world: unknown key"):
+                raise ValueError(f"{exc}; and at the top level: seed, board, host") from None
+            raise
         board = BoardConfig.from_table(board_table)
         host = None
         if host_table is not None:
