@@ -98,12 +98,13 @@ def _wander(p0, R0, seed):
 def tracking_rows(runs: int, duration_s: float) -> list[dict]:
     """Three sensors (paper-triangle) tracked by PoseTracker: share of frames on the true branch,
     i.e. nearer the true pose than any other P3P solution of the true angles, in position plus
-    rotation angle times the constellation radius."""
+    rotation angle times the constellation radius; and share of frames that are on it or honestly
+    flagged ambiguous (a wrong branch reported as decided is the failure that matters)."""
     rows = []
     for k in (20, 400):
         sigma = k * ANGLE_RESOLUTION
         for start in ("known start pose", "unknown start"):
-            on = total = amb = on_sep = sep_total = 0
+            on = total = amb = honest = on_sep = honest_sep = sep_total = 0
             for run in range(runs):
                 p0 = _point(1.0 + 0.5 * run % 2, math.pi / 2 - 0.3 + 0.1 * run, 1.4)
                 traj = _wander(p0, facing(p0, (0.3, 0.2, 0.0)), seed=100 + run)
@@ -124,6 +125,7 @@ def tracking_rows(runs: int, duration_s: float) -> list[dict]:
                         [pose_distance(mine, w, LENGTH) for w in wrong] + [np.inf])
                     on += hit
                     amb += est.ambiguous
+                    honest += hit or est.ambiguous
                     total += 1
                     # Frames where the branches are further apart than 3x the track's own
                     # uncertainty: there, and only there, "which branch" is a fair question.
@@ -131,11 +133,14 @@ def tracking_rows(runs: int, duration_s: float) -> list[dict]:
                            + LENGTH * math.sqrt(np.trace(est.covariance[3:, 3:])))
                     if min([pose_distance(w, truth, LENGTH) for w in wrong] + [np.inf]) > 3 * unc:
                         on_sep += hit
+                        honest_sep += hit or est.ambiguous
                         sep_total += 1
             rows.append({"table": "three-sensor tracking", "noise": f"{k}x", "start": start,
                          "frames": total, "on_true_branch": on / total, "ambiguous": amb / total,
-                         "separable_frames": sep_total,
-                         "on_true_when_separable": on_sep / sep_total if sep_total else float("nan")})
+                         "true_or_flagged": honest / total, "separable_frames": sep_total,
+                         "on_true_when_separable": on_sep / sep_total if sep_total else float("nan"),
+                         "true_or_flagged_when_separable":
+                             honest_sep / sep_total if sep_total else float("nan")})
     return rows
 
 

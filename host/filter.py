@@ -8,9 +8,10 @@ reaches sensor i at sync + angle_i / ω_rotor, up to half a revolution (33 ms at
 sync — so each angle is predicted from the state moved to that sensor's time (``times_s``).
 
 Outliers (reflections) are gated per sensor by their Mahalanobis distance. With three sensors
-the P3P ambiguity is carried as hypotheses, one filter per physically valid candidate, scored
-by their innovations; a hypothesis far behind the best is dropped, and ``ambiguous`` stays True
-while more than one is alive.
+the P3P ambiguity is carried as hypotheses, one filter per physically valid candidate, scored by
+their innovation likelihood; a sequential probability ratio test drops one only when the evidence
+is clear, hypotheses merge only once they coincide within their own uncertainty, a still track
+carries each P3P branch of its own angles, and ``ambiguous`` stays True while more than one lives.
 """
 from __future__ import annotations
 
@@ -21,7 +22,7 @@ from enum import IntFlag
 import numpy as np
 
 from host.geometry import quaternion_of
-from host.measurement import IDEAL, Calibration
+from host.measurement import IDEAL, Calibration, predict_angles
 from host.solvers import PoseError, constellation_arrays, pose_distance, scalar, solve_pose
 
 
@@ -30,7 +31,11 @@ _MAX_NOISE_VAR = 0.01 ** 2   # 10 mrad: beyond this the angles carry no usable p
 _NOISE_WINDOW = 256          # second differences kept for the noise estimate
 _NIS_HIGH = 1.5              # running mean of NIS above which the process noise opens (x3 per sweep)
 _Q_DECAY = 0.8               # per-sweep factor by which it closes again below that
-_SWITCH_MARGIN = 10.0        # score (Σ capped NIS) by which another hypothesis must lead to be reported
+_MAX_HYPOTHESES = 2          # alive after start-up (P3P gives up to four at the start)
+_MERGE_D2 = 0.1              # squared Mahalanobis distance (over both covariances) below which two are one
+_SPAWN_D2 = 9.0              # a branch nearer than 3 sd to a hypothesis is already carried by it
+_SPAWN_SPEED = 0.05          # m/s (and ω × radius): below it, still: motion barely tells the branches apart
+_MERGE_AGE = 30              # sweeps (1 s) before hypotheses may merge: until then P holds the start's spread
 
 
 class TrackFlags(IntFlag):
@@ -65,12 +70,12 @@ class _Hypothesis:
     The nominal state is kept in floats (p, v, w 3-tuples, R a row-major 9-tuple): numpy's
     per-call overhead on 3-vectors would cost more than the arithmetic."""
 
-    __slots__ = ("p", "v", "R", "w", "P", "t", "score")
+    __slots__ = ("p", "v", "R", "w", "P", "t", "score", "age")
 
     def __init__(self, R, p, P, t):
         self.p, self.v = tuple(np.asarray(p, float).tolist()), (0.0, 0.0, 0.0)
         self.R, self.w = tuple(np.asarray(R, float).ravel().tolist()), (0.0, 0.0, 0.0)
-        self.P, self.t, self.score = P, t, 0.0
+        self.P, self.t, self.score, self.age = P, t, 0.0, 0
 
     def predict(self, t: float, q_acc: float, q_ang: float) -> None:
         dt = t - self.t
@@ -138,7 +143,9 @@ class PoseTracker:
     heavy smoothing at rest, no lag in motion); gate: per-sensor outlier gate in standard
     deviations of the innovation; max_rejected: consecutive fully-rejected sweeps before the track
     is restarted; max_pair_gap_s: the azimuth and elevation sweeps that start a track must be this
-    close; initial: an optional known starting pose (R, p) that decides the P3P ambiguity.
+    close; prune_score: the sequential test's threshold, −2 ln of the likelihood ratio (30: a
+    hypothesis is dropped once e¹⁵ ≈ 3·10⁶ times less likely than the best); initial: an optional
+    known starting pose (R, p) that decides the P3P ambiguity.
     """
 
     def __init__(self, constellation, *, calibration: Calibration | None = None,
@@ -234,8 +241,8 @@ class PoseTracker:
             h.predict(t_ref, self.q_scale * self.q_acc, self.q_scale * self.q_ang)
         if seen:
             dts = [t - t_ref for t in tl]
-            results = [self._update_one(h, axis, zl, dts, seen) for h in self._hyps]
             best = self._best_index()
+            results = [self._update_one(h, axis, zl, dts, seen) for h in self._hyps]
             accepted_any, gated_any, rms = results[best]
         if gated_any:
             flags |= TrackFlags.GATED_OUTLIER
@@ -254,6 +261,8 @@ class PoseTracker:
         else:
             self._rejected = 0
         self._prune()
+        if axis == 1 and len(self.points) == 3 and len(self._hyps) < _MAX_HYPOTHESES:
+            self._spawn_twins()
         return self._estimate(t_ref, rms, flags)
 
     # -- internals ---------------------------------------------------------------------------
@@ -336,7 +345,7 @@ class PoseTracker:
         nu, H = h.measure(self._pts, seen, axis, self._model, dts, z)
         HP = H @ h.P
         d2, ok = self._gate(nu, HP, H)
-        is_best = h is self._hyps[self._best_index()]
+        is_best = h is self._hyps[self._reported]
         if (len(ok) - sum(ok)) * 2 > len(ok) and is_best:
             # Most sensors off at once is not a reflection (those come one sensor at a time): the
             # object started to move (open the process noise fully), or, if it already was
@@ -348,18 +357,25 @@ class PoseTracker:
                 self.noise_var = min(self.noise_var * 9.0, _MAX_NOISE_VAR)
             HP = H @ h.P
             d2, ok = self._gate(nu, HP, H)
-        # Every hypothesis is scored on the same angles, gated ones capped at the gate.
-        gate2 = self.gate2
-        h.score += sum(d if d < gate2 else gate2 for d in d2)
+        h.age += 1
         n_ok = sum(ok)
         gated = n_ok < len(ok)
+        scored = len(self._hyps) > 1
+        if scored:
+            # −2 ln of the innovation likelihood, every hypothesis on the same angles; a gated
+            # angle counts as gate² (a heavy-tailed likelihood: one reflection decides nothing).
+            h.score += self.gate2 * (len(ok) - n_ok)
         if not n_ok:
             return False, gated, float("nan")
         if gated:
             H, nu, HP = H[ok], nu[ok], HP[ok]
-        # P symmetric: P Hᵀ = (H P)ᵀ.
-        K = np.linalg.solve(HP @ H.T + self.noise_var * np.eye(len(nu)), HP).T
+        S = HP @ H.T + self.noise_var * np.eye(len(nu))
+        # P symmetric: P Hᵀ = (H P)ᵀ; one solve gives the gain and S⁻¹ ν.
+        X = np.linalg.solve(S, np.column_stack((HP, nu)))
+        K = X[:, :12].T
         dx = K @ nu
+        if scored:
+            h.score += float(nu @ X[:, 12]) + _log_det(S) - len(nu) * math.log(self.noise_var)
         h.inject(dx)
         # Joseph form, (I − K H) P (I − K H)ᵀ + K R Kᵀ: stays positive definite under rounding.
         A = _EYE12 - K @ H
@@ -387,33 +403,59 @@ class PoseTracker:
         else:
             self.q_scale = max(self.quiet_ratio, self.q_scale * _Q_DECAY)
 
+    def _spawn_twins(self) -> None:
+        """A still object's angles fit every P3P branch of them equally, for ever: the evidence
+        cannot decide, so each branch of the best hypothesis' own predicted angles that it does
+        not already carry becomes a hypothesis, as likely as it. (Moving, a branch predicts the
+        wrong angles as the pose changes, so motion, not this, decides.)"""
+        h = self._hyps[0]
+        if (h.age < _MERGE_AGE or self.q_scale > 1e-3 or math.hypot(*h.v) > _SPAWN_SPEED
+                or math.hypot(*h.w) * self._length > _SPAWN_SPEED):
+            return
+        R, p = np.array(h.R).reshape(3, 3), np.array(h.p)
+        world = self.points @ R.T + p
+        try:
+            sol = solve_pose(predict_angles(world, 0, self.calibration),
+                             predict_angles(world, 1, self.calibration), self.constellation,
+                             method="p3p", calibration=self.calibration)
+        except PoseError:
+            return
+        for c in sol.candidates:
+            if len(self._hyps) >= _MAX_HYPOTHESES:
+                return
+            twin = _Hypothesis(c.rotation, c.position, h.P.copy(), h.t)
+            twin.v, twin.w, twin.score, twin.age = h.v, h.w, h.score, h.age
+            if not any(_close(twin, k, _SPAWN_D2) for k in self._hyps):
+                self._hyps.append(twin)
+
     def _best_index(self) -> int:
-        """The hypothesis to report: the reported one until another beats it by a clear margin."""
-        scores = [h.score for h in self._hyps]
-        best = min(range(len(scores)), key=scores.__getitem__) if len(scores) > 1 else 0
-        if self._reported < len(scores) and scores[self._reported] - scores[best] < _SWITCH_MARGIN:
-            return self._reported
-        self._reported = best
-        return best
+        """The hypothesis to report: the most likely one (lowest score)."""
+        if len(self._hyps) > 1:
+            self._reported = min(range(len(self._hyps)), key=lambda k: self._hyps[k].score)
+        else:
+            self._reported = 0
+        return self._reported
 
     def _prune(self) -> None:
+        """Sequential probability ratio test: a hypothesis whose likelihood ratio to the best has
+        fallen below e^(−prune_score/2) is dropped; hypotheses that have converged onto one
+        another (closer than their own uncertainty, once that is no longer the start's) merge."""
         if len(self._hyps) < 2:
             return
         best = min(h.score for h in self._hyps)
-        alive = [h for h in self._hyps if h.score - best < self.prune_score]
-        # Hypotheses that have converged onto one another are one.
-        reported = self._hyps[self._reported]
+        age = self._hyps[0].age
+        # The merge test costs a 12×12 solve per pair: every fourth sweep is soon enough, but
+        # always before the cap, so that a duplicate never displaces a distinct hypothesis.
+        merge = age >= _MERGE_AGE and (age % 4 == 0 or len(self._hyps) > _MAX_HYPOTHESES)
         kept: list[_Hypothesis] = []
-        for h in sorted(alive, key=lambda h: (h is not reported, h.score)):
-            if any(_close(h, k) for k in kept):
+        for h in sorted(self._hyps, key=lambda h: h.score):
+            if h.score - best >= self.prune_score or (merge and any(_close(h, k) for k in kept)):
                 continue
             kept.append(h)
+        if age >= _MERGE_AGE:
+            del kept[_MAX_HYPOTHESES:]     # the cost is per hypothesis: keep the most likely
         self._hyps = kept
-        self._reported = 0 if kept[0] is reported else self._best_index_fresh()
-
-    def _best_index_fresh(self) -> int:
-        self._reported = int(np.argmin([h.score for h in self._hyps]))
-        return self._reported
+        self._reported = 0
 
     def _estimate(self, t, rms, flags) -> PoseEstimate:
         h = self._hyps[self._best_index()]
@@ -458,14 +500,31 @@ def _process_noise(dt: float, q_acc: float, q_ang: float) -> np.ndarray:
     return Q
 
 
-def _close(a: _Hypothesis, b: _Hypothesis) -> bool:
+def _log_det(S) -> float:
+    """ln det of a symmetric positive definite S; up to 3×3 in floats (numpy's call costs more)."""
+    if len(S) == 3:
+        (a, b, c), (_, d, e), (_, _, f) = S.tolist()
+        return math.log(a * (d * f - e * e) - b * (b * f - c * e) + c * (b * e - c * d))
+    return float(np.linalg.slogdet(S)[1])
+
+
+def _close(a: _Hypothesis, b: _Hypothesis, limit: float | None = None) -> bool:
+    """The two hypotheses are one: their whole states (pose and its rates) differ by a squared
+    Mahalanobis distance, over both covariances, below ``limit`` (_MERGE_D2). The rates matter: where two P3P branches cross, the poses meet but the
+    motions differ, and each hypothesis goes on along its own branch."""
     Rb = b.R
-    d = np.array([a.p[0] - b.p[0], a.p[1] - b.p[1], a.p[2] - b.p[2]]
+    d = np.array([a.p[0] - b.p[0], a.p[1] - b.p[1], a.p[2] - b.p[2],
+                  a.v[0] - b.v[0], a.v[1] - b.v[1], a.v[2] - b.v[2]]
                  + list(scalar.rotation_vector(scalar.matmul3(
-                     a.R, (Rb[0], Rb[3], Rb[6], Rb[1], Rb[4], Rb[7], Rb[2], Rb[5], Rb[8])))))
-    C = a.pose_covariance() + b.pose_covariance()
+                     a.R, (Rb[0], Rb[3], Rb[6], Rb[1], Rb[4], Rb[7], Rb[2], Rb[5], Rb[8]))))
+                 + [a.w[0] - b.w[0], a.w[1] - b.w[1], a.w[2] - b.w[2]])
+    limit = _MERGE_D2 if limit is None else limit
+    C = a.P + b.P
+    # dᵀ C⁻¹ d ≥ |d|² / λmax(C) ≥ |d|² / trace(C): most pairs are ruled out without a solve.
+    if float(d @ d) > limit * float(C.trace()):
+        return False
     try:
-        return float(d @ np.linalg.solve(C, d)) < 1.0
+        return float(d @ np.linalg.solve(C, d)) < limit
     except np.linalg.LinAlgError:
         return False
 

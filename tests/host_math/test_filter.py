@@ -89,12 +89,17 @@ def test_a_reflection_is_gated_and_does_not_move_the_pose():
 
 
 def on_true_branch(est, truth, constellation):
-    """The estimate is nearer to the true pose than to any other P3P solution of the true angles."""
+    """The estimate is nearer to the true pose than to any other P3P solution of the true angles,
+    in position plus rotation angle times the constellation radius: two branches can be close in
+    position alone and differ mostly in rotation."""
     R, p = truth
+    length = float(np.max(np.linalg.norm(constellation.positions - constellation.positions.mean(0), axis=1)))
+    dist = lambda Ra, pa, Rb, pb: (np.linalg.norm(pa - pb)  # noqa: E731
+                                   + length * math.acos(np.clip((np.trace(Ra.T @ Rb) - 1) / 2, -1, 1)))
     sol = solve_pose(*plane_angles(constellation.positions @ R.T + p), constellation, method="p3p")
-    wrong = [np.linalg.norm(est.position - c.position) for c in sol.candidates
-             if np.linalg.norm(c.position - p) > 1e-6]
-    return np.linalg.norm(est.position - p) < min(wrong + [np.inf])
+    wrong = [dist(est.rotation, est.position, c.rotation, c.position) for c in sol.candidates
+             if dist(R, p, c.rotation, c.position) > 1e-6]
+    return dist(est.rotation, est.position, R, p) < min(wrong + [np.inf])
 
 
 def wander(p0, R0):
