@@ -12,24 +12,21 @@ from protocol.constellation import Constellation
 from . import budget, chain, table1
 
 
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"{value} must be at least 1")
-    return value
+def _int_at_least(low: int, complaint: str):
+    """An argparse type: an integer >= low; ``complaint`` says what is wrong with a smaller one."""
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+        if value < low:
+            raise argparse.ArgumentTypeError(f"{value}{complaint}")
+        return value
+    return parse
 
 
-def _seed(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"{value}: the seed must be a non-negative integer")
-    return value
+_positive_int = _int_at_least(1, " must be at least 1")
+_seed = _int_at_least(0, ": the seed must be a non-negative integer")
 
 
 def register(subparsers) -> None:
