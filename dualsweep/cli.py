@@ -20,6 +20,7 @@ COMMAND_MODULES = (
     "dualsweep.commands.track",
     "dualsweep.commands.conformance",
     "dualsweep.commands.sweep",
+    "dualsweep.commands.calibrate",
 )
 
 

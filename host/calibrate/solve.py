@@ -21,7 +21,7 @@ from .trajectory import Spline
 REJECT_SIGMA = 5.0       # a whitened residual beyond this is an outlier
 MAX_ROUNDS = 6
 NOISE_FLOOR = 1e-12      # rad: exact synthetic data has no noise at all
-GN_STEPS = 8
+GN_STEPS = 20
 START_NOISE = 1e-6       # rad: the first round's weight, before the residuals give the noise
 # 1-sigma beyond which a parameter counts as not determined by the recording (m, rad).
 UNDETERMINED_M, UNDETERMINED_RAD = 0.05, 0.05
@@ -97,9 +97,13 @@ def _solve(problem: Problem, x0: np.ndarray, sparsity, tol: float):
             step = spla.splu(H).solve(-(J.T @ r))
         except RuntimeError:  # singular: trf's answer stands
             break
-        x_new = x + step
-        new_cost = 0.5 * float(np.sum(problem.residuals(x_new) ** 2))
-        if not new_cost < cost:
+        for _ in range(12):  # backtrack along the step while it does not lower the cost
+            x_new = x + step
+            new_cost = 0.5 * float(np.sum(problem.residuals(x_new) ** 2))
+            if new_cost < cost:
+                break
+            step = 0.5 * step
+        else:
             break
         improved = cost - new_cost
         x, cost = x_new, new_cost
@@ -110,9 +114,9 @@ def _solve(problem: Problem, x0: np.ndarray, sparsity, tol: float):
     return res
 
 
-def _trf(problem: Problem, x0: np.ndarray, sparsity, tol: float, max_nfev: int = 100):
+def _trf(problem: Problem, x0: np.ndarray, sparsity, tol: float, max_nfev: int = 50):
     return least_squares(problem.residuals, x0, jac_sparsity=sparsity, method="trf", x_scale="jac",
-                         ftol=tol, xtol=tol, gtol=tol, max_nfev=max_nfev, tr_solver="lsmr", tr_options={"atol": 1e-14, "btol": 1e-14, "regularize": False, "maxiter": 10000})
+                         ftol=tol, xtol=tol, gtol=tol, max_nfev=max_nfev, tr_solver="lsmr")
 
 
 def calibrate(obs: Observations, constellation, held: list[StationCalibration], *, reference: int = 0,
