@@ -124,6 +124,11 @@ def calibrate(obs: Observations, constellation, held: list[StationCalibration], 
     """Estimate every station's pose (the ``reference``-th fixed at the identity) and the calibration
     parameters named in ``free`` (CAL_NAMES); the others are held at ``held``."""
     S = len(obs.station_ids)
+    if S == 1 and not free:
+        raise CalibrationDataError(
+            f"the recording has sweeps of station {obs.station_ids[0]} only: one station is the room frame by "
+            f"itself, so there is no pose to estimate; record where two or more stations see the object, or "
+            f"name rotor terms to estimate (--estimate)")
     points = np.asarray(constellation.positions, float)
     cycle = S * obs.period_s   # under time division every station sweeps once per cycle
     samples = station_samples(obs, constellation, held)

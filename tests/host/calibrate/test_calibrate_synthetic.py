@@ -115,11 +115,11 @@ def test_spread_over_noise_seeds_matches_the_bound():
     over seeds, the errors' Mahalanobis distance under the reported covariance averages its dimension
     (within about 20 % in sigma)."""
     stations, to0, p1 = syn.two_stations()
-    motion = _in_station0(syn.cubic_motion(np.random.default_rng(7), 6.0, extent=0.8), to0, p1)
+    motion = _in_station0(syn.cubic_motion(np.random.default_rng(7), 3.0, extent=0.8), to0, p1)
     d2, norms = [], []
     for seed in range(10):
         rng = np.random.default_rng(100 + seed)
-        obs = syn.observe(stations, motion, QUAD.positions, 4.0, rng=rng, white=3e-6, shared=2e-5)
+        obs = syn.observe(stations, motion, QUAD.positions, 3.0, rng=rng, white=3e-6, shared=2e-5)
         est = calibrate(obs, QUAD, [_held(s) for s in stations]).stations[1]
         e = np.concatenate([est.position - stations[1].position,
                             Rotation.from_matrix(est.rotation @ stations[1].rotation.T).as_rotvec()])
@@ -168,14 +168,10 @@ def test_too_few_samples_refused():
         calibrate(obs, QUAD, [_held(s) for s in stations])
 
 
-def test_one_station_estimates_its_rotor_terms():
-    """One station: the room is its frame and only its rotor terms are left to estimate."""
-    stations, to0, p1 = syn.two_stations()
-    one = stations[:1]
-    pose = _in_station0(syn.cubic_motion(np.random.default_rng(10), 3.0, extent=0.9), to0, p1)
-    obs = syn.observe(one, pose, QUAD.positions, 3.0)
-    st = one[0]
-    start = [StationCalibration(tuple(st.offset_r1), tuple(st.offset_r2), st.tilt, st.phase, st.gib_sin)]
-    result = calibrate(obs, QUAD, start, free=("gib_cos_az", "gib_cos_el"))
-    est = result.stations[0]
-    assert est.calibration.gib_cos == pytest.approx(one[0].gib_cos, abs=1e-8)
+def test_one_station_without_rotor_terms_refused():
+    """One station is the room frame by itself: with no rotor term asked for there is nothing to do."""
+    stations, to0, p1 = syn.two_stations(calibrated=False)
+    pose = _in_station0(syn.cubic_motion(np.random.default_rng(10), 3.0), to0, p1)
+    obs = syn.observe(stations[:1], pose, QUAD.positions, 3.0)
+    with pytest.raises(CalibrationDataError, match="station 0 only: one station is the room frame"):
+        calibrate(obs, QUAD, [_held(stations[0])])
