@@ -1,7 +1,8 @@
 """The EKF algebra of one track hypothesis: an error-state extended Kalman filter over 12 states.
 
-State: position p and velocity v (base frame), orientation R (object→base) with its error as a
-small base-frame rotation vector δθ, and angular velocity ω (base frame). Motion model: constant
+State: position p and velocity v (room frame: with one base station at the identity, its frame),
+orientation R (object→room) with its error as a small room-frame rotation vector δθ, and angular
+velocity ω (room frame). Motion model: constant
 velocity and constant angular velocity driven by white acceleration noise (``process_noise``).
 Measurement: the angles of one sweep, each sensor crossed at its own time offset, predicted from
 the state moved to that time (``Hypothesis.measure``). The policy — which hypotheses live, gating,
@@ -42,13 +43,18 @@ class Hypothesis:
         self.P = P
         self.t = t
 
-    def measure(self, points, seen, axis, model, dts, z):
+    def measure(self, points, seen, axis, model, dts, z, station=None):
         """Innovations ν (K,) of the angles z of the seen sensors, crossed at offsets dts from
-        self.t, and H (K, 12); both views of one array."""
+        self.t, and H (K, 12); both views of one array. ``station``: the pose (R 9-tuple, t)
+        of the base station that measured them in the room frame the state is in (None: the
+        state's frame is that station's)."""
         r00, r01, r02, r10, r11, r12, r20, r21, r22 = self.R
         (px, py, pz), (vx, vy, vz), (wx, wy, wz) = self.p, self.v, self.w
         ox, oy, oz = model.o0 if axis == 0 else model.o1
         t, phase = (model.t0, model.ph0) if axis == 0 else (model.t1, model.ph1)
+        g = model.g0 if axis == 0 else model.g1
+        if station is not None:
+            (k00, k01, k02, k10, k11, k12, k20, k21, k22), (tx, ty, tz) = station
         rows = []
         for i in seen:
             sx, sy, sz = points[i]
@@ -60,10 +66,21 @@ class Hypothesis:
             az = r20 * sx + r21 * sy + r22 * sz
             ux, uy, uz = m0 * ax + m1 * ay + m2 * az, m3 * ax + m4 * ay + m5 * az, m6 * ax + m7 * ay + m8 * az
             X, Y, Z = ux + px + vx * dt, uy + py + vy * dt, uz + pz + vz * dt
+            if station is not None:
+                # Into the station's frame, Rₖᵀ (q − tₖ); the gradient back into the room's, Rₖ g.
+                dx, dy, dz = X - tx, Y - ty, Z - tz
+                X = k00 * dx + k10 * dy + k20 * dz
+                Y = k01 * dx + k11 * dy + k21 * dz
+                Z = k02 * dx + k12 * dy + k22 * dz
             if axis == 0:
                 angle, gx, gy, gz = scalar.angle_gradient(X - ox, Y - oy, Z - oz, t)
             else:
                 angle, gz, gy, gx = scalar.angle_gradient(Z - oz, Y - oy, X - ox, t)
+            if g is not None:
+                angle, gx, gy, gz = scalar.gib(angle, gx, gy, gz, g)
+            if station is not None:
+                gx, gy, gz = (k00 * gx + k01 * gy + k02 * gz, k10 * gx + k11 * gy + k12 * gz,
+                              k20 * gx + k21 * gy + k22 * gz)
             cx, cy, cz = uy * gz - uz * gy, uz * gx - ux * gz, ux * gy - uy * gx
             rows += (gx, gy, gz, gx * dt, gy * dt, gz * dt, cx, cy, cz, cx * dt, cy * dt, cz * dt,
                      scalar.wrap(z[i] - angle - phase))

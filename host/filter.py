@@ -10,6 +10,12 @@ the P3P ambiguity is carried as hypotheses, one filter per physically valid cand
 their innovation likelihood; a sequential probability ratio test drops one only when the evidence
 is clear, hypotheses merge only once they coincide within their own uncertainty, a still track
 carries each P3P branch of its own angles, and ``ambiguous`` stays True while more than one lives.
+
+Several base stations: the state is in the room frame, and each sweep is predicted through the
+pose and calibration of the station that made it (``stations``, ``calibrations``; ``update``'s
+``station``). A wrong P3P branch of one station's angles predicts another station's angles wrongly,
+so its innovations are gated and its score grows by gate² per angle: it is pruned at that
+station's first sweep; and no twin is spawned while another station's angles are being used.
 """
 from __future__ import annotations
 
@@ -21,7 +27,7 @@ import numpy as np
 
 from host.ekf import EYE12, Hypothesis, log_det, process_noise
 from host.geometry import quaternion_of
-from host.measurement import ANGLE_RESOLUTION, IDEAL, Calibration, predict_angles
+from host.measurement import ANGLE_RESOLUTION, IDEAL, IDENTITY, Calibration, StationPose, predict_angles
 from host.solvers import PoseError, constellation_arrays, pose_distance, scalar, solve_pose
 
 
@@ -37,6 +43,7 @@ _MERGE_D2 = 0.1              # squared Mahalanobis distance (over both covarianc
 _SPAWN_D2 = 9.0              # a branch nearer than 3 sd to a hypothesis is already carried by it
 _SPAWN_SPEED = 0.05          # m/s (and ω × radius): below it, still: motion barely tells the branches apart
 _MERGE_AGE = 30              # sweeps (1 s) before hypotheses may merge: until then P holds the start's spread
+_OTHERS_DECIDE_S = 1.0       # another station's angles used this recently decide the branch: no twins
 
 
 class TrackFlags(IntFlag):
@@ -51,8 +58,9 @@ class TrackFlags(IntFlag):
 
 @dataclass(frozen=True, eq=False)
 class PoseEstimate:
-    """The tracker's pose at ``time_s``: position (3,), rotation (3,3) object→base, velocity (3,),
-    angular_velocity (3,) base frame, covariance 6×6 over (position, base-frame rotation vector)."""
+    """The tracker's pose at ``time_s``: position (3,), rotation (3,3) object→room, velocity (3,),
+    angular_velocity (3,) room frame, covariance 6×6 over (position, room-frame rotation vector).
+    The room frame is base station 0's when no station poses are given."""
 
     time_s: float
     position: np.ndarray
@@ -81,7 +89,9 @@ class PoseTracker:
     is restarted; max_pair_gap_s: the azimuth and elevation sweeps that start a track must be this
     close; prune_score: the sequential test's threshold, −2 ln of the likelihood ratio (30: a
     hypothesis is dropped once e¹⁵ ≈ 3·10⁶ times less likely than the best); initial: an optional
-    known starting pose (R, p) that decides the P3P ambiguity.
+    known starting pose (R, p) that decides the P3P ambiguity; stations: each base station's pose
+    in the room frame by station id (default: station 0 at the identity, the room being its frame);
+    calibrations: each station's calibration by id (``calibration`` is station 0's).
     """
 
     def __init__(self, constellation, *, calibration: Calibration | None = None,
@@ -89,12 +99,24 @@ class PoseTracker:
                  angular_accel_noise: float = 100.0, quiet_ratio: float = 1e-12,
                  gate: float = 5.0, max_rejected: int = 4,
                  max_pair_gap_s: float = 0.1, prune_score: float = 30.0, initial=None,
-                 adaptive_noise: bool = False):
+                 adaptive_noise: bool = False, stations: dict[int, StationPose] | None = None,
+                 calibrations: dict[int, Calibration] | None = None):
         self.points, self.normals = constellation_arrays(constellation)
         self.constellation = constellation
         self._length = float(np.max(np.linalg.norm(self.points - self.points.mean(axis=0), axis=1)))
-        self.calibration = IDEAL if calibration is None else calibration
+        self.stations = {0: IDENTITY} if stations is None else dict(stations)
+        if not self.stations:
+            raise ValueError("PoseTracker stations is empty; give at least one station's pose")
+        cals = dict(calibrations or {})
+        if calibration is not None:
+            cals[0] = calibration
+        self.calibrations = {k: cals.get(k) or IDEAL for k in self.stations}
+        self.calibration = self.calibrations.get(0, IDEAL)
         self._model = scalar.plane_model(self.calibration)
+        self._models = {k: scalar.plane_model(c) for k, c in self.calibrations.items()}
+        self._poses = {k: None if pose.is_identity else (pose.rotation_tuple, pose.position)
+                       for k, pose in self.stations.items()}
+        self.last_used: dict[int, float] = {}   # station -> time of its last sweep with an angle used
         self._pts = [tuple(s) for s in self.points.tolist()]
         for name, value in (("sigma", sigma), ("accel_noise", accel_noise),
                             ("angular_accel_noise", angular_accel_noise), ("gate", gate),
@@ -140,14 +162,23 @@ class PoseTracker:
         self._hyps = []
         self._last = {}
         self._rejected = 0
+        self.last_used = {}
 
-    def update(self, axis: int, angles, time_s: float, times_s=None) -> PoseEstimate | None:
+    def stations_used(self, time_s: float, window_s: float) -> tuple[int, ...]:
+        """The stations (ascending) whose angles the track used within ``window_s`` before ``time_s``."""
+        return tuple(sorted(k for k, t in self.last_used.items() if time_s - t <= window_s))
+
+    def update(self, axis: int, angles, time_s: float, times_s=None, station: int = 0) -> PoseEstimate | None:
         """Feed one sweep: ``angles`` (N,) measured angles in radians (NaN = not seen) of rotor
-        ``axis`` (0 azimuth, 1 elevation); ``time_s`` the sweep's time in seconds on the board's
-        clock; ``times_s`` (N,) optionally when each sensor was crossed (measurement.sweep_times),
-        otherwise all at ``time_s``. Returns the pose, or None until a track has started."""
+        ``axis`` (0 azimuth, 1 elevation) of base station ``station``; ``time_s`` the sweep's time
+        in seconds on the board's clock; ``times_s`` (N,) optionally when each sensor was crossed
+        (measurement.sweep_times), otherwise all at ``time_s``. Returns the pose, or None until a
+        track has started."""
         if axis not in (0, 1):
             raise ValueError(f"axis is {axis!r}; allowed 0 (azimuth) or 1 (elevation)")
+        if station not in self.stations:
+            raise ValueError(f"station is {station!r}; this tracker knows the poses of stations "
+                             f"{sorted(self.stations)}")
         n = len(self.points)
         z = np.asarray(angles, float)
         if z.shape != (n,):
@@ -163,12 +194,12 @@ class PoseTracker:
         zl = z.tolist()
         seen = [i for i, a in enumerate(zl) if math.isfinite(a)]
         t_ref = max(tl[i] for i in seen) if seen else t0
-        self._last[axis] = (z, tl, t_ref)
+        self._last[station, axis] = (z, tl, t_ref)
         if self.adaptive_noise:
-            self._learn_noise(axis, z, t0)
+            self._learn_noise((station, axis), z, t0)
 
         if not self._hyps:
-            return self._try_start(axis, t_ref)
+            return self._try_start(station, axis, t_ref)
 
         flags = 0
         self._last_dt = max(t_ref - self._hyps[0].t, 0.0)
@@ -178,8 +209,10 @@ class PoseTracker:
         if seen:
             dts = [t - t_ref for t in tl]
             best = self._best_index()
-            results = [self._update_one(h, axis, zl, dts, seen) for h in self._hyps]
+            results = [self._update_one(h, station, axis, zl, dts, seen) for h in self._hyps]
             accepted_any, gated_any, rms = results[best]
+            if accepted_any:
+                self.last_used[station] = t_ref
         if gated_any:
             flags |= TrackFlags.GATED_OUTLIER
         if not accepted_any:
@@ -190,7 +223,7 @@ class PoseTracker:
                     # Lost: restart from the latest pair, the last good pose deciding the ambiguity.
                     self._hyps = []
                     self._rejected = 0
-                    est = self._try_start(axis, t_ref)
+                    est = self._try_start(station, axis, t_ref)
                     if est is None:
                         return None
                     return _replace_flags(est, est.flags | TrackFlags.REINITIALISED)
@@ -198,16 +231,17 @@ class PoseTracker:
             self._rejected = 0
         self._prune()
         if axis == 1 and len(self.points) == 3 and len(self._hyps) < _MAX_HYPOTHESES:
-            self._spawn_twins()
+            self._spawn_twins(station, t_ref)
         return self._estimate(t_ref, rms, flags)
 
     # -- internals ---------------------------------------------------------------------------
 
-    def _learn_noise(self, axis: int, z, t: float) -> None:
+    def _learn_noise(self, key, z, t: float) -> None:
         """Angle noise from second differences of each sensor's angle over three consecutive
-        sweeps of one axis: model-free and exact for a still object, so it is applied only then;
-        the median over the recent ones, robust to reflections."""
-        hist = self._history.setdefault(axis, [])
+        sweeps of one axis of one station (key: (station, axis)): model-free and exact for a
+        still object, so it is applied only then; the median over the recent ones, robust to
+        reflections."""
+        hist = self._history.setdefault(key, [])
         hist.append((t, z))
         del hist[:-3]
         if len(hist) < 3:
@@ -231,18 +265,22 @@ class PoseTracker:
         h = self._hyps[self._reported]
         return (self.q_scale < 1e-3 and math.hypot(*h.v) < 0.02 and math.hypot(*h.w) < 0.02)
 
-    def _try_start(self, axis: int, t_ref: float) -> PoseEstimate | None:
-        other = 1 - axis
+    def _try_start(self, station: int, axis: int, t_ref: float) -> PoseEstimate | None:
+        other = (station, 1 - axis)
         if other not in self._last:
             return None
         z_other, _, t_other = self._last[other]
         if abs(t_ref - t_other) > self.max_pair_gap_s:
             return None
-        az, el = (self._last[0][0], self._last[1][0])
+        az, el = (self._last[station, 0][0], self._last[station, 1][0])
         prev = self._initial if self._initial is not None else self._last_pose
+        pose = self.stations[station]
+        moved = not pose.is_identity
+        if moved and prev is not None:
+            prev = pose.pose_to_station(*prev)      # the P3P works in the station's frame
         try:
             sol = solve_pose(az, el, self.constellation, previous=prev,
-                             calibration=self.calibration, sigma=self.sigma)
+                             calibration=self.calibrations[station], sigma=self.sigma)
         except PoseError:
             return None
         self._initial = None
@@ -260,6 +298,10 @@ class PoseTracker:
         for c in cands:
             P = np.zeros((12, 12))
             cov = sol.covariance if sol.covariance is not None else np.eye(6) * 1e-4
+            R_c, p_c = c.rotation, c.position
+            if moved:
+                R_c, p_c = pose.pose_to_room(R_c, p_c)
+                cov = pose.covariance_to_room(cov)
             scale = max(1.0, (sol.rms_residual / self.sigma) ** 2)
             P[np.ix_(np.r_[0:3, 6:9], np.r_[0:3, 6:9])] = cov * scale
             # The two sweeps of the pair are up to half a revolution apart: allow for motion.
@@ -267,9 +309,10 @@ class PoseTracker:
             P[6:9, 6:9] += np.eye(3) * (3.0 * gap) ** 2 + np.eye(3) * 1e-8
             P[3:6, 3:6] = np.eye(3) * 1.0 ** 2       # 1 m/s
             P[9:12, 9:12] = np.eye(3) * 3.0 ** 2     # 3 rad/s
-            self._hyps.append(Hypothesis(c.rotation, c.position, P, t_ref))
+            self._hyps.append(Hypothesis(R_c, p_c, P, t_ref))
         self._reported = 0
         self._rejected = 0
+        self.last_used = {station: t_ref}
         self.q_scale, self._nis = 1.0, 1.0
         n_res = np.count_nonzero(np.isfinite(az)) + np.count_nonzero(np.isfinite(el))
         if self.adaptive_noise and n_res > 6:
@@ -277,8 +320,8 @@ class PoseTracker:
             self.noise_var = max(self.noise_var, sol.rms_residual ** 2 * n_res / (n_res - 6))
         return self._estimate(t_ref, sol.rms_residual, TrackFlags.INITIALISING)
 
-    def _update_one(self, h: Hypothesis, axis, z, dts, seen):
-        nu, H = h.measure(self._pts, seen, axis, self._model, dts, z)
+    def _update_one(self, h: Hypothesis, station, axis, z, dts, seen):
+        nu, H = h.measure(self._pts, seen, axis, self._models[station], dts, z, self._poses[station])
         HP = H @ h.P
         d2, ok = self._gate(nu, HP, H)
         is_best = h is self._hyps[self._reported]
@@ -339,27 +382,34 @@ class PoseTracker:
         else:
             self.q_scale = max(self.quiet_ratio, self.q_scale * _Q_DECAY)
 
-    def _spawn_twins(self) -> None:
+    def _spawn_twins(self, station: int, t: float) -> None:
         """A still object's angles fit every P3P branch of them equally, for ever: the evidence
-        cannot decide, so each branch of the best hypothesis' own predicted angles that it does
-        not already carry becomes a hypothesis, as likely as it. (Moving, a branch predicts the
-        wrong angles as the pose changes, so motion, not this, decides.)"""
+        cannot decide, so each branch of the best hypothesis' own predicted angles (of this
+        sweep's station) that it does not already carry becomes a hypothesis, as likely as it.
+        (Moving, a branch predicts the wrong angles as the pose changes, so motion, not this,
+        decides; and another station's angles decide, so no twin while they are in use.)"""
         h = self._hyps[0]
         if (h.age < _MERGE_AGE or self.q_scale > 1e-3 or math.hypot(*h.v) > _SPAWN_SPEED
                 or math.hypot(*h.w) * self._length > _SPAWN_SPEED):
             return
+        if any(k != station and t - u <= _OTHERS_DECIDE_S for k, u in self.last_used.items()):
+            return
+        pose, cal = self.stations[station], self.calibrations[station]
         R, p = np.array(h.R).reshape(3, 3), np.array(h.p)
         world = self.points @ R.T + p
+        if not pose.is_identity:
+            world = pose.to_station(world)
         try:
-            sol = solve_pose(predict_angles(world, 0, self.calibration),
-                             predict_angles(world, 1, self.calibration), self.constellation,
-                             method="p3p", calibration=self.calibration)
+            sol = solve_pose(predict_angles(world, 0, cal),
+                             predict_angles(world, 1, cal), self.constellation,
+                             method="p3p", calibration=cal)
         except PoseError:
             return
         for c in sol.candidates:
             if len(self._hyps) >= _MAX_HYPOTHESES:
                 return
-            twin = Hypothesis(c.rotation, c.position, h.P.copy(), h.t)
+            R_c, p_c = (c.rotation, c.position) if pose.is_identity else pose.pose_to_room(c.rotation, c.position)
+            twin = Hypothesis(R_c, p_c, h.P.copy(), h.t)
             twin.v, twin.w, twin.score, twin.age = h.v, h.w, h.score, h.age
             if not any(_close(twin, k, _SPAWN_D2) for k in self._hyps):
                 self._hyps.append(twin)

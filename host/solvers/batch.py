@@ -107,8 +107,8 @@ def solve_poses(azimuth, elevation, constellation, *, previous=None,
     tri = triples[pick]                                                     # (M, 3)
     rows = np.arange(m)[:, None]
     with np.errstate(all="ignore"):
-        y = bearings(np.where(ok[:, None], az[rows, tri], 1.0) - cal.phase[0],
-                     np.where(ok[:, None], el[rows, tri], 1.0) - cal.phase[1])
+        y = bearings(cal.plane_angle(0, np.where(ok[:, None], az[rows, tri], 1.0)),
+                     cal.plane_angle(1, np.where(ok[:, None], el[rows, tri], 1.0)))
         Rc, tc, v4 = p3p_batch_components(y, points[tri])                  # components (M, 4)
         v4 &= ok[:, None]
         # Sensor positions and normals of every candidate, as (M, 4, N) components.

@@ -48,12 +48,20 @@ def _batch_angles(R, p, points, model, jacobian=True):
         a, b, c = (q[0], q[1], q[2]) if axis == 0 else (q[2], q[1], q[0])
         if o != (0.0, 0.0, 0.0):
             a, b, c = ((a - o[0], b - o[1], c - o[2]) if axis == 0 else (a - o[2], b - o[1], c - o[0]))
-        angle = np.arctan2(b, a) + (model.ph0 if axis == 0 else model.ph1)
+        gibs = model.g0 if axis == 0 else model.g1
+        ph = model.ph0 if axis == 0 else model.ph1
+        angle = np.arctan2(b, a) + (ph if gibs is None else 0.0)
         if t != 0.0:
             rho2 = a * a + b * b
             rho = np.sqrt(rho2)
             w = c * t / rho
             angle = angle + np.arcsin(w)
+        factor = None
+        if gibs is not None:
+            # the plane angle φ so far: measured = φ + phase + gs sin φ + gc cos φ
+            sin, cos = np.sin(angle), np.cos(angle)
+            factor = 1.0 + gibs[0] * cos - gibs[1] * sin
+            angle = angle + ph + gibs[0] * sin + gibs[1] * cos
         if not jacobian:
             out.append((angle, None))
             continue
@@ -65,6 +73,8 @@ def _batch_angles(R, p, points, model, jacobian=True):
             ga = -b / rho2 - w * k * a / rho2
             gb = a / rho2 - w * k * b / rho2
             gc = t * k / rho
+        if factor is not None:
+            ga, gb, gc = ga * factor, gb * factor, None if gc is None else gc * factor
         g = [ga, gb, gc] if axis == 0 else [gc, gb, ga]
         # Rotation columns u × g, skipping the zero gradient component.
         ux, uy, uz = u

@@ -78,17 +78,30 @@ def bearing(az: float, el: float) -> tuple:
 
 class PlaneModel:
     """A Calibration's constants for the float paths: per rotor the axis point, the signed tangent
-    of the tilt (measurement.predict_angles' t) and the phase."""
+    of the tilt (measurement.predict_angles' t), the phase and the gib terms (g0, g1: (gib_sin,
+    gib_cos) of each rotor, or None when both are zero)."""
 
-    __slots__ = ("ideal", "o0", "o1", "t0", "t1", "ph0", "ph1", "cs0", "cs1")
+    __slots__ = ("ideal", "o0", "o1", "t0", "t1", "ph0", "ph1", "cs0", "cs1", "g0", "g1", "cal")
 
     def __init__(self, cal: Calibration):
+        self.cal = cal
         self.ideal = cal.is_ideal
         self.o0, self.o1 = cal.offset_r1, cal.offset_r2
         self.t0, self.t1 = math.tan(cal.tilt[0]), -math.tan(cal.tilt[1])   # a_2 = −x
         self.ph0, self.ph1 = cal.phase
         self.cs0 = math.cos(cal.tilt[0]), math.sin(cal.tilt[0])
         self.cs1 = math.cos(cal.tilt[1]), math.sin(cal.tilt[1])
+        self.g0, self.g1 = ((cal.gib_sin[k], cal.gib_cos[k]) if cal.gib_sin[k] or cal.gib_cos[k] else None
+                            for k in (0, 1))
+
+
+def gib(angle: float, gx: float, gy: float, gz: float, g):
+    """A plane angle and its gradient with the once-per-revolution terms g = (gib_sin, gib_cos)
+    added: φ + gs sin φ + gc cos φ, the gradient times 1 + gs cos φ − gc sin φ."""
+    gs, gc = g
+    s, c = math.sin(angle), math.cos(angle)
+    f = 1.0 + gs * c - gc * s
+    return angle + gs * s + gc * c, gx * f, gy * f, gz * f
 
 
 def fan_line(az: float, el: float, model: PlaneModel):
@@ -96,7 +109,10 @@ def fan_line(az: float, el: float, model: PlaneModel):
     (its point nearest the origin, its unit direction towards y > 0)."""
     c0, s0 = model.cs0
     c1, s1 = model.cs1
-    pa, pe = az - model.ph0, el - model.ph1
+    if model.g0 is None and model.g1 is None:
+        pa, pe = az - model.ph0, el - model.ph1
+    else:
+        pa, pe = float(model.cal.plane_angle(0, az)), float(model.cal.plane_angle(1, el))
     n1 = (-c0 * math.sin(pa), c0 * math.cos(pa), s0)          # measurement.plane, azimuth
     n2 = (-s1, c1 * math.cos(pe), -c1 * math.sin(pe))         # and elevation
     d1 = n1[0] * model.o0[0] + n1[1] * model.o0[1] + n1[2] * model.o0[2]
@@ -181,9 +197,15 @@ def residuals(R, p, obs, model: PlaneModel) -> list:
         Y = r10 * sx + r11 * sy + r12 * sz + py
         Z = r20 * sx + r21 * sy + r22 * sz + pz
         if a is not None:
-            out.append(wrap(a - angle_gradient(X - o0x, Y - o0y, Z - o0z, model.t0)[0] - model.ph0))
+            ang = angle_gradient(X - o0x, Y - o0y, Z - o0z, model.t0)[0]
+            if model.g0 is not None:
+                ang = gib(ang, 0.0, 0.0, 0.0, model.g0)[0]
+            out.append(wrap(a - ang - model.ph0))
         if e is not None:
-            out.append(wrap(e - angle_gradient(Z - o1z, Y - o1y, X - o1x, model.t1)[0] - model.ph1))
+            ang = angle_gradient(Z - o1z, Y - o1y, X - o1x, model.t1)[0]
+            if model.g1 is not None:
+                ang = gib(ang, 0.0, 0.0, 0.0, model.g1)[0]
+            out.append(wrap(e - ang - model.ph1))
     return out
 
 
@@ -312,10 +334,14 @@ def _normal_equations_calibrated(R, p, obs, model: PlaneModel):
         X, Y, Z = ux + px, uy + py, uz + pz
         if a is not None:
             ang, j0, j1, j2 = angle_gradient(X - o0x, Y - o0y, Z - o0z, t0)
+            if model.g0 is not None:
+                ang, j0, j1, j2 = gib(ang, j0, j1, j2, model.g0)
             rows += (j0, j1, j2, uy * j2 - uz * j1, uz * j0 - ux * j2, ux * j1 - uy * j0,
                      wrap(a - ang - ph0))
         if e is not None:
             ang, j2, j1, j0 = angle_gradient(Z - o1z, Y - o1y, X - o1x, t1)
+            if model.g1 is not None:
+                ang, j2, j1, j0 = gib(ang, j2, j1, j0, model.g1)
             rows += (j0, j1, j2, uy * j2 - uz * j1, uz * j0 - ux * j2, ux * j1 - uy * j0,
                      wrap(e - ang - ph1))
     A = np.array(rows).reshape(-1, 7)
