@@ -7,6 +7,11 @@ tracker runs on; arrival time only decides when to give up waiting for DeviceInf
 into the outputs for latency. The base station's calibration comes in the byte stream too (the
 board forwards its broadcast as BaseStationInfo) unless ``[host.calibration]`` gives it; until
 then the tracker uses the ideal model and its poses say they are uncalibrated.
+
+Several base stations: each Sweep and BaseStationInfo names its station. The host tracks in the
+room frame of the stations' poses ``[[host.stations]]`` (none configured: station 0 at the
+identity, today's base frame); each station's calibration is its configured one, else its own
+broadcast, else the ideal model; a sweep of a station with no pose is dropped (one event).
 """
 from __future__ import annotations
 
@@ -25,8 +30,8 @@ from protocol.session import HostSession
 
 from .config import HostConfig
 from .filter import PoseEstimate, PoseTracker, TrackFlags
-from .measurement import IDEAL, Calibration, angle_resolution, sweep_angles, sweep_times
-from .solvers import solve_pose
+from .measurement import IDEAL, IDENTITY, Calibration, StationPose, angle_resolution, sweep_angles, sweep_times
+from .solvers import StationAngles, solve_pose, solve_pose_stations
 
 # A measured rotor period this far (relative) from the tracker's is another rotor speed: the tracker
 # restarts with the angle noise of the new resolution. Jitter and crystal error are ~1e-5.
@@ -41,7 +46,7 @@ class CalibrationSource(Enum):
 
     NONE = "none"            # not yet received: the ideal model, poses uncalibrated
     BROADCAST = "broadcast"  # the base station's broadcast, forwarded by the board (BaseStationInfo)
-    CONFIG = "config"        # [host.calibration]
+    CONFIG = "config"        # [host.calibration] or [host.stations.calibration]
 
 
 @dataclass(frozen=True, slots=True)
@@ -56,7 +61,9 @@ class PoseOutput:
     axis: int           # the axis of that sweep (protocol.Axis)
     estimate: PoseEstimate
     seen: tuple[bool, ...] = ()  # per sensor: it saw the laser in that sweep
-    calibrated: bool = False     # solved with the base station's calibration (broadcast or configured)
+    calibrated: bool = False     # solved with the calibration (broadcast or configured) of every station it used
+    station: int = 0             # the base station of that sweep
+    stations: tuple[int, ...] = (0,)  # the stations whose sweeps the estimate used in the last 2 revolution cycles
 
 
 class EventLevel(enum.StrEnum):
@@ -117,8 +124,10 @@ class PipelineStats:
     solver_errors: int = 0
     link_resets: int = 0             # disconnects: the decoder's half frame was dropped
     status: dict[int, Status] = field(default_factory=dict)  # last Status per device
-    calibration: dict[int, CalibrationSource] = field(default_factory=dict)  # per device
+    calibration: dict[int, CalibrationSource] = field(default_factory=dict)  # per device (the least of its stations')
     calibration_arrival_s: dict[int, float] = field(default_factory=dict)   # per device: broadcast applied
+    station_calibration: dict[tuple[int, int], CalibrationSource] = field(default_factory=dict)  # (device, station)
+    sweeps_by_station: dict[int, int] = field(default_factory=dict)  # Sweep messages per base station
     last_residual: float = math.nan
     pose_rate_hz: float = 0.0        # poses per second of arrival time, over the last 2 s
 
@@ -140,11 +149,23 @@ class _Device:
         self.held: collections.deque[tuple[Sweep, float]] = collections.deque()
         self.tracker = None
         self.period_ticks = 0                # the rotor period the tracker's angle noise was set from
-        self.calibration: Calibration | None = None
-        self.calibration_source = CalibrationSource.NONE
+        self.periods: dict[int, int] = {}    # per station: its rotor period since the tracker started
+        self.last_sync: dict[int, int] = {}  # per station: the last sweep's sync tick (several stations)
+        self.calibrations: dict[int, Calibration] = {}   # per station: configured or broadcast
+        self.sources: dict[int, CalibrationSource] = {}  # per station
         self.last_seq: int | None = None
         self.last_sync_tick: int | None = None
         self.mismatch_reported = False
+
+    @property
+    def calibration(self) -> Calibration | None:
+        """Station 0's calibration, None while there is none."""
+        return self.calibrations.get(0)
+
+    @property
+    def calibration_source(self) -> CalibrationSource:
+        """Station 0's calibration source."""
+        return self.sources.get(0, CalibrationSource.NONE)
 
     @property
     def ready(self) -> bool:
@@ -176,6 +197,7 @@ class HostPipeline:
         self._reported: set[tuple] = set()
         self._recent_poses: collections.deque[float] = collections.deque()
         self._now = 0.0
+        self.stations: dict[int, StationPose] = self.config.station_poses()
 
     # -- public ------------------------------------------------------------------------------------
     def feed(self, data: bytes, arrival_s: float) -> list[PoseOutput]:
@@ -219,13 +241,29 @@ class HostPipeline:
         return events
 
     # -- internals ---------------------------------------------------------------------------------
-    def _new_tracker(self, constellation: Constellation, calibration: Calibration | None, period_ticks: int):
-        """A tracker with this calibration, its angle noise the configured ticks at this board's
-        measured resolution."""
+    def _new_tracker(self, constellation: Constellation, dev: _Device, period_ticks: int, tick_hz: float):
+        """A tracker with the device's calibrations and the stations' poses, its angle noise the
+        configured ticks at this board's measured resolution."""
         sigma = self.config.angle_noise_ticks * angle_resolution(period_ticks)
+        if self._one_station:
+            # One station at the identity: exactly the single-station tracker.
+            if not self.config.filter:
+                return RevolutionSolver(constellation, calibration=dev.calibration, sigma=sigma)
+            return PoseTracker(constellation, calibration=dev.calibration, gate=self.config.gate_sigma, sigma=sigma)
+        calibrations = {k: c for k, c in dev.calibrations.items() if k in self.stations}
         if not self.config.filter:
-            return RevolutionSolver(constellation, calibration=calibration, sigma=sigma)
-        return PoseTracker(constellation, calibration=calibration, gate=self.config.gate_sigma, sigma=sigma)
+            return RevolutionSolver(constellation, sigma=sigma, stations=self.stations, calibrations=calibrations,
+                                    cycle_s=self._cycle_s(period_ticks, tick_hz))
+        return PoseTracker(constellation, gate=self.config.gate_sigma, sigma=sigma, stations=self.stations,
+                           calibrations=calibrations)
+
+    @property
+    def _one_station(self) -> bool:
+        return list(self.stations) == [0] and self.stations[0].is_identity
+
+    def _cycle_s(self, period_ticks: int, tick_hz: float) -> float:
+        """One revolution cycle: every configured station's turn (time division), seconds."""
+        return len(self.stations) * period_ticks / tick_hz
 
     def _event(self, level: EventLevel, code: EventCode, device: int | None, message: str, once_key=None) -> None:
         if once_key is not None:
@@ -250,9 +288,15 @@ class HostPipeline:
         dev = self.devices.get(device)
         if dev is None:
             dev = self.devices[device] = _Device(device, self._constellation_for(device), self._now)
-            if self.config.calibration is not None:
-                dev.calibration, dev.calibration_source = self.config.calibration, CalibrationSource.CONFIG
-            self.stats.calibration[device] = dev.calibration_source
+            for station in self.stations:
+                configured = self.config.station_calibration(station)
+                if configured is not None:
+                    dev.calibrations[station] = configured
+                    dev.sources[station] = CalibrationSource.CONFIG
+                else:
+                    dev.sources[station] = CalibrationSource.NONE
+                self.stats.station_calibration[device, station] = dev.sources[station]
+            self.stats.calibration[device] = self._device_source(dev)
             if dev.constellation is None:
                 configured = sorted(self._constellations) if isinstance(self._constellations, dict) else []
                 self._event(EventLevel.ERROR, EventCode.UNKNOWN_DEVICE, device,
@@ -355,13 +399,27 @@ class HostPipeline:
             dev.mismatch_reported = True
         self._release(dev, out)
 
+    def _device_source(self, dev: _Device) -> CalibrationSource:
+        """The device's calibration as one word: NONE while a station waits for its broadcast,
+        else BROADCAST if any station's came through the light, else CONFIG."""
+        sources = set(dev.sources.values())
+        for source in (CalibrationSource.NONE, CalibrationSource.BROADCAST):
+            if source in sources:
+                return source
+        return CalibrationSource.CONFIG
+
     def _base_station_info(self, dev: _Device, info: BaseStationInfo) -> None:
-        if info.base_station != 0 or dev.calibration_source is CalibrationSource.CONFIG:
-            why = ("this host tracks base station 0 only" if info.base_station else
-                   "[host.calibration] overrides it")
+        station = info.base_station
+        if station not in self.stations or dev.sources.get(station) is CalibrationSource.CONFIG:
+            if station not in self.stations:
+                why = ("this host tracks base station 0 only" if self._one_station else
+                       f"the host has no pose for it (stations {sorted(self.stations)})")
+            else:
+                why = ("[host.calibration] overrides it" if station == 0 and self.config.calibration is not None
+                       else "[host.stations.calibration] overrides it")
             self._event(EventLevel.INFO, EventCode.CALIBRATION_IGNORED, dev.id, f"device {dev.id}: base station "
-                        f"{info.base_station}'s broadcast calibration is not used: {why}",
-                        once_key=("calibration_ignored", dev.id, info.base_station))
+                        f"{station}'s broadcast calibration is not used: {why}",
+                        once_key=("calibration_ignored", dev.id, station))
             return
         try:
             calibration = Calibration(offset_r1=tuple(v * 1e-6 for v in info.r1_offset_um),
@@ -369,20 +427,25 @@ class HostPipeline:
                                       tilt=(info.r1_tilt_urad * 1e-6, info.r2_tilt_urad * 1e-6))
         except ValueError as exc:
             self._event(EventLevel.WARNING, EventCode.CALIBRATION_INVALID, dev.id,
-                        f"device {dev.id}: the base station's broadcast calibration cannot be used: {exc}",
-                        once_key=("calibration_invalid", dev.id))
+                        f"device {dev.id}: the base station's broadcast calibration cannot be used: {exc}"
+                        + ("" if self._one_station else f" (base station {station})"),
+                        once_key=("calibration_invalid", dev.id, station))
             return
-        if calibration == dev.calibration:
+        previous = dev.calibrations.get(station)
+        if calibration == previous:
             return  # the broadcast repeats every frame
-        first = dev.calibration is None
-        if calibration != (dev.calibration or IDEAL):
+        first = previous is None
+        if calibration != (previous or IDEAL):
             # The state was estimated with the other model, by up to centimetres: start again with this one.
             dev.tracker = None
-        dev.calibration, dev.calibration_source = calibration, CalibrationSource.BROADCAST
-        self.stats.calibration[dev.id] = dev.calibration_source
-        self.stats.calibration_arrival_s[dev.id] = self._now
+        dev.calibrations[station], dev.sources[station] = calibration, CalibrationSource.BROADCAST
+        self.stats.station_calibration[dev.id, station] = CalibrationSource.BROADCAST
+        self.stats.calibration[dev.id] = self._device_source(dev)
+        if self.stats.calibration[dev.id] is not CalibrationSource.NONE:
+            self.stats.calibration_arrival_s[dev.id] = self._now
+        whose = "base station" if self._one_station else f"base station {station}"
         self._event(EventLevel.INFO, EventCode.CALIBRATION, dev.id,
-                    f"device {dev.id}: base station calibration {'received' if first else 'changed'} through "
+                    f"device {dev.id}: {whose} calibration {'received' if first else 'changed'} through "
                     f"the light: R1 axis at {_mm(calibration.offset_r1)} mm, R2 axis at "
                     f"{_mm(calibration.offset_r2)} mm, fan tilts {calibration.tilt[0] * 1e3:g} / "
                     f"{calibration.tilt[1] * 1e3:g} mrad; poses from here on are calibrated")
@@ -390,6 +453,7 @@ class HostPipeline:
     def _restart(self, dev: _Device, why: str) -> None:
         dev.tracker = None
         dev.last_sync_tick = None
+        dev.last_sync = {}
         self.stats.board_resets += 1
         self._event(EventLevel.WARNING, EventCode.TRACKER_RESTART, dev.id,
                     f"device {dev.id}: tracker restarted because {why}; further restarts are only counted",
@@ -407,29 +471,49 @@ class HostPipeline:
                             f"{constellation.name!r} has {constellation.size}: its sweeps are dropped; give a "
                             f"constellation with {len(sweep.pulses)} sensors (--constellation)")
             return
-        if sweep.base_station != 0 or sweep.period_ticks <= 0:
+        station = sweep.base_station
+        self.stats.sweeps_by_station[station] = self.stats.sweeps_by_station.get(station, 0) + 1
+        if station not in self.stations:
             self.stats.sweeps_dropped += 1
-            reason = (f"base station {sweep.base_station} (this host tracks base station 0 only)"
-                      if sweep.base_station else f"a rotor period of {sweep.period_ticks} ticks")
-            self._event(EventLevel.WARNING, EventCode.SWEEP_DROPPED, dev.id, f"device {dev.id}: dropped sweeps with {reason}",
-                        once_key=("sweep", dev.id, sweep.base_station != 0))
+            self._event(EventLevel.WARNING, EventCode.SWEEP_DROPPED, dev.id,
+                        f"device {dev.id}: dropped sweeps of base station {station}: the host has no pose for it "
+                        f"(it knows {', '.join(f'station {k}' for k in sorted(self.stations))}); "
+                        f"add [[host.stations]] or run dualsweep calibrate",
+                        once_key=("station", dev.id, station))
             return
-        if dev.last_sync_tick is not None and sweep.sync_tick < dev.last_sync_tick:
-            self._restart(dev, f"board time went back from tick {dev.last_sync_tick} to {sweep.sync_tick} "
+        if sweep.period_ticks <= 0:
+            self.stats.sweeps_dropped += 1
+            self._event(EventLevel.WARNING, EventCode.SWEEP_DROPPED, dev.id,
+                        f"device {dev.id}: dropped sweeps with a rotor period of {sweep.period_ticks} ticks",
+                        once_key=("sweep", dev.id, False))
+            return
+        # Per station: sweeps of free-running stations may reach the host out of sync-time order
+        # between stations, and their rotors may turn at other rates; one station: today's checks.
+        last_sync = dev.last_sync_tick if self._one_station else dev.last_sync.get(station)
+        if last_sync is not None and sweep.sync_tick < last_sync:
+            self._restart(dev, f"board time went back from tick {last_sync} to {sweep.sync_tick} "
                                f"(a board reset?)")
         dev.last_sync_tick = sweep.sync_tick
-        if dev.tracker is not None and abs(sweep.period_ticks - dev.period_ticks) > PERIOD_CHANGE * dev.period_ticks:
-            self._restart(dev, f"its rotor period changed from {dev.period_ticks} to {sweep.period_ticks} ticks "
+        dev.last_sync[station] = sweep.sync_tick
+        period = dev.period_ticks if self._one_station else dev.periods.get(station, 0)
+        if dev.tracker is not None and period and abs(sweep.period_ticks - period) > PERIOD_CHANGE * period:
+            self._restart(dev, f"its rotor period changed from {period} to {sweep.period_ticks} ticks "
                                f"(the angle noise in radians follows it)")
-        if dev.tracker is None:
-            dev.tracker = self._new_tracker(constellation, dev.calibration, sweep.period_ticks)
-            dev.period_ticks = sweep.period_ticks
         tick_hz = dev.tick_hz
+        if dev.tracker is None:
+            dev.tracker = self._new_tracker(constellation, dev, sweep.period_ticks, tick_hz)
+            dev.period_ticks = sweep.period_ticks
+            dev.periods = {}
+        dev.periods.setdefault(station, sweep.period_ticks)
         try:
             timing = self.config.timing
             angles = sweep_angles(sweep, timing=timing)
             times = sweep_times(sweep, tick_hz, timing=timing)
-            estimate = dev.tracker.update(sweep.axis, angles, sweep.sync_tick / tick_hz, times_s=times)
+            if self._one_station:
+                estimate = dev.tracker.update(sweep.axis, angles, sweep.sync_tick / tick_hz, times_s=times)
+            else:
+                estimate = dev.tracker.update(sweep.axis, angles, sweep.sync_tick / tick_hz, times_s=times,
+                                              station=station)
         except (ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
             self.stats.solver_errors += 1
             self._event(EventLevel.WARNING, EventCode.SOLVER_ERROR, dev.id,
@@ -438,9 +522,13 @@ class HostPipeline:
             return
         self.stats.sweeps_used += 1
         if estimate is not None:
+            if self._one_station:
+                used = (0,)
+            else:
+                used = dev.tracker.stations_used(estimate.time_s, 2.0 * self._cycle_s(dev.period_ticks, tick_hz))
             out.append(PoseOutput(dev.id, estimate.time_s, arrival_s, sweep.seq, sweep.sweep_index,
                                   sweep.axis, estimate, tuple(p.seen for p in sweep.pulses),
-                                  dev.calibration is not None))
+                                  all(k in dev.calibrations for k in used), station, used))
             self.stats.poses += 1
             self.stats.last_residual = float(estimate.rms_residual)
 
@@ -455,29 +543,57 @@ class HostPipeline:
 
 
 class RevolutionSolver:
-    """``filter = false``: one independent solve_pose per revolution, on an azimuth sweep and the
-    elevation sweep that follows it; the same ``update`` interface as host.filter.PoseTracker."""
+    """``filter = false``: one independent solve per revolution, on an azimuth sweep and the
+    elevation sweep that follows it; the same ``update`` interface as host.filter.PoseTracker.
+    With several stations (``stations``: poses by id, room frame) each station's latest pair
+    within the last revolution cycle (``cycle_s``) is solved together (host.solvers.solve_pose_stations)."""
 
     def __init__(self, constellation: Constellation, *, calibration=None, max_pair_gap_s: float = 0.1,
-                 sigma: float | None = None):
+                 sigma: float | None = None, stations: dict[int, StationPose] | None = None,
+                 calibrations: dict[int, Calibration] | None = None, cycle_s: float = math.inf):
         self.constellation = constellation
         self.calibration = calibration
         self.sigma = sigma  # the angle noise: scales the covariance and the ambiguity tests (None: one tick)
         self.max_pair_gap_s = max_pair_gap_s
-        self._azimuth: tuple[np.ndarray, float] | None = None
+        self.stations = {0: IDENTITY} if stations is None else dict(stations)
+        cals = dict(calibrations or {})
+        if calibration is not None:
+            cals[0] = calibration
+        self.calibrations = {k: cals.get(k) or IDEAL for k in self.stations}
+        self.cycle_s = cycle_s
+        self._azimuth: dict[int, tuple[np.ndarray, float]] = {}
+        self._pairs: dict[int, tuple[np.ndarray, np.ndarray, float]] = {}
         self._previous = None
+        self._used: tuple[int, ...] = ()
 
-    def update(self, axis: int, angles: np.ndarray, time_s: float, times_s=None):
+    def stations_used(self, time_s: float, window_s: float) -> tuple[int, ...]:
+        """The stations (ascending) whose angles the last solve used."""
+        return self._used
+
+    def update(self, axis: int, angles: np.ndarray, time_s: float, times_s=None, station: int = 0):
         """Keep an azimuth sweep; solve on the elevation sweep after it. Raises PoseError (a ValueError)."""
+        if station not in self.stations:
+            raise ValueError(f"station is {station!r}; this solver knows the poses of stations {sorted(self.stations)}")
         if axis == 0:
-            self._azimuth = (angles, time_s)
+            self._azimuth[station] = (angles, time_s)
             return None
-        if self._azimuth is None or not 0 <= time_s - self._azimuth[1] <= self.max_pair_gap_s:
+        pending = self._azimuth.get(station)
+        if pending is None or not 0 <= time_s - pending[1] <= self.max_pair_gap_s:
             return None
-        azimuth, self._azimuth = self._azimuth[0], None
+        azimuth = self._azimuth.pop(station)[0]
         options = {} if self.sigma is None else {"sigma": self.sigma}
-        sol = solve_pose(azimuth, angles, self.constellation, previous=self._previous,
-                         calibration=self.calibration, **options)
+        if list(self.stations) == [0] and self.stations[0].is_identity:
+            sol = solve_pose(azimuth, angles, self.constellation, previous=self._previous,
+                             calibration=self.calibration, **options)
+            self._used = (0,)
+        else:
+            self._pairs[station] = (azimuth, angles, time_s)
+            # The last revolution cycle: each station's latest pair, none older than one cycle.
+            views = [StationAngles(k, az, el, self.stations[k], self.calibrations[k])
+                     for k, (az, el, t) in sorted(self._pairs.items()) if time_s - t < self.cycle_s]
+            sol = solve_pose_stations(views, self.constellation, previous=self._previous, **options)
+            self._used = tuple(v.station for v in views
+                               if np.isfinite(v.azimuth).any() or np.isfinite(v.elevation).any())
         self._previous = sol
         if times_s is not None and np.isfinite(times_s).any():
             time_s = float(np.nanmax(times_s))  # the pose is as of the last crossing, as the filter's

@@ -1,5 +1,6 @@
 """Poses as CSV: the JSON lines' fields in the same order, vectors spread over columns and the
-covariance as its 21 upper-triangle entries cov_i_j (i <= j); non-finite numbers are empty cells."""
+covariance as its 21 upper-triangle entries cov_i_j (i <= j), then ``stations``, the station ids
+separated by spaces ("0 1"); non-finite numbers are empty cells."""
 from __future__ import annotations
 
 import csv
@@ -15,7 +16,7 @@ from .line_file import LineFile
 CSV_COLUMNS = (["time_s", "arrival_s", "object", "seq", "sweep", "axis", "x", "y", "z",
                 "qw", "qx", "qy", "qz", "vx", "vy", "vz", "wx", "wy", "wz", "rms_residual", "ambiguous", "flags",
                 "calibrated"]
-               + [f"cov_{i}_{j}" for i in range(6) for j in range(i, 6)])
+               + [f"cov_{i}_{j}" for i in range(6) for j in range(i, 6)] + ["stations"])
 
 
 def csv_row(record: dict) -> list:
@@ -24,7 +25,8 @@ def csv_row(record: dict) -> list:
     upper = [cov[i][j] if cov is not None else None for i in range(6) for j in range(i, 6)]
     return ([record[k] for k in ("time_s", "arrival_s", "object", "seq", "sweep", "axis")]
             + record["position"] + record["quaternion"] + record["velocity"] + record["angular_velocity"]
-            + [record["rms_residual"], int(record["ambiguous"]), record["flags"], int(record["calibrated"])] + upper)
+            + [record["rms_residual"], int(record["ambiguous"]), record["flags"], int(record["calibrated"])] + upper
+            + [" ".join(str(k) for k in record["stations"])])
 
 
 class CsvOutput(Output):

@@ -4,7 +4,8 @@
      "sweep": sweep index, "axis": 0|1, "position": [x, y, z] (m), "quaternion": [w, x, y, z],
      "velocity": [vx, vy, vz] (m/s), "angular_velocity": [wx, wy, wz] (rad/s, base frame),
      "covariance": 6x6 rows, "rms_residual": rad, "ambiguous": bool, "flags": int (host.filter.TrackFlags),
-     "calibrated": bool (solved with the base station's calibration, broadcast or configured)}
+     "calibrated": bool (solved with the base stations' calibration, broadcast or configured),
+     "stations": [ids] (the base stations whose sweeps the estimate used in the last 2 revolution cycles)}
 
 Non-finite numbers are written as null. Each line reaches the file in one write, whole.
 """
@@ -45,6 +46,7 @@ def pose_record(out: PoseOutput) -> dict:
         "ambiguous": bool(est.ambiguous),
         "flags": int(est.flags),
         "calibrated": bool(out.calibrated),
+        "stations": [int(k) for k in out.stations],
     }
 
 
