@@ -13,7 +13,7 @@ def pose(velocity=(0.1, 0.0, -0.2), stations=(0,)) -> PoseOutput:
     cov = np.arange(36, dtype=float).reshape(6, 6)
     est = PoseEstimate(2.5, np.array([0.1, 1.5, -0.25]), np.eye(3), np.array([1.0, 0.0, 0.0, 0.0]),
                        np.array(velocity, float), np.zeros(3), cov, 1.5e-6, True, 9)
-    return PoseOutput(4, 2.5, 1_797_000_000.25, 17, 33, 1, est, calibrated=True, station=stations[-1],
+    return PoseOutput(4, 2.5, 1_797_000_000.25, 17, 33, 1, est, calibrated=True, station=stations[-1] if stations else 0,
                       stations=stations)
 
 
