@@ -7,11 +7,14 @@ Errors are printed as argparse prints its own, ``dualsweep COMMAND: error: MESSA
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import os
 import sys
 import tempfile
 from pathlib import Path
+
+from host.config import HostConfig, load_stations
 
 from ..sweep.executors import ExecutorSpec
 
@@ -90,6 +93,31 @@ def add_output_option(parser) -> None:
     parser.add_argument("--output", action="append", default=[], metavar="URL",
                         help="send or write the poses here too; repeatable: osc://HOST:PORT, lsl://NAME, "
                              "mavlink://udpout:HOST:PORT, mcap:FILE, jsonl:FILE, csv:FILE (docs/host-io.md)")
+
+
+def add_stations_option(parser) -> None:
+    """--stations FILE, for the commands that track (track, replay, run): the base stations' poses."""
+    parser.add_argument("--stations", metavar="FILE", default=None,
+                        help="a TOML with one [[host.stations]] per base station (id, position_m, orientation; as "
+                             "`dualsweep calibrate` writes): replaces the config's [[host.stations]]")
+
+
+def stations_file(path: str | Path):
+    """The [[host.stations]] of a --stations file; CommandError naming the file, the key and what is allowed."""
+    try:
+        return load_stations(path)
+    except ValueError as exc:
+        raise CommandError(f"--stations {exc}") from None
+
+
+def with_stations(config, stations):
+    """``config`` (a HostConfig, or None for the defaults) with its stations replaced; CommandError
+    when that contradicts the rest of it (station 0's calibration given twice)."""
+    config = config or HostConfig()
+    if config.calibration is not None and any(s.id == 0 and s.calibration is not None for s in stations):
+        raise CommandError("--stations: station 0's calibration is set both there and in [host.calibration]; "
+                           "allowed: one of them")
+    return dataclasses.replace(config, stations=tuple(stations))
 
 
 def add_firmware_option(parser) -> None:

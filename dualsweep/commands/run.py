@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import sys
@@ -37,6 +38,7 @@ def register(sub) -> None:
     p.add_argument("--json", action="store_true", help="print only the summary, as one JSON object")
     p.add_argument("--out", type=Path, metavar="DIR", help="write poses.csv, summary.json and PNG plots here")
     cli_errors.add_output_option(p)
+    cli_errors.add_stations_option(p)
     p.add_argument("--view", action="store_true", help="serve the live 3D view on 127.0.0.1")
     p.add_argument("--view-port", type=cli_errors.tcp_port, default=8765, metavar="N",
                    help="port of the live view (default 8765)")
@@ -54,7 +56,9 @@ def run_command(args: argparse.Namespace) -> int:
             rig = with_object_count(rig, args.objects)
         if args.firmware is not None:
             rig = with_board(rig, firmware=args.firmware)
-    except RigError as exc:
+        if args.stations is not None:
+            rig = dataclasses.replace(rig, host=cli_errors.with_stations(rig.host, cli_errors.stations_file(args.stations)))
+    except (RigError, cli_errors.CommandError) as exc:
         return fail("run", str(exc))
     try:
         for url in args.output:  # every URL checked before anything is made, the --out directory too

@@ -17,7 +17,8 @@ from host.outputs import OutputError, OutputSet, PoseWriter, check_output, open_
 from host.pipeline import CalibrationSource, EventLevel, HostPipeline
 from host.recording import Recorder, RecordingReader, RecordKind
 
-from .cli_errors import CommandError, add_output_option, fail, positive_int, seconds, tcp_port
+from .cli_errors import (CommandError, add_output_option, add_stations_option, fail, positive_int, seconds,
+                         stations_file, tcp_port, with_stations)
 from .console import Console, StopFlag, start_view
 
 NO_DATA_WARNING_S = 2.0
@@ -63,6 +64,7 @@ def _common(parser: argparse.ArgumentParser, replaying: bool = False) -> None:
     parser.add_argument("--out", metavar="JSONL", help="write poses as JSON lines")
     parser.add_argument("--csv", metavar="CSV", help="write poses as CSV")
     add_output_option(parser)
+    add_stations_option(parser)
 
 
 def _host_config(args, recorded: dict | None = None) -> HostConfig:
@@ -283,7 +285,9 @@ def track_command(args) -> int:
     try:
         constellation = _load_constellation(args.constellation or "paper-triangle")
         config = _host_config(args)
-    except ValueError as exc:
+        if args.stations:
+            config = with_stations(config, stations_file(args.stations))
+    except (ValueError, CommandError) as exc:
         return fail(args.command, str(exc))
     console = Console()
     files = [f for f in (args.out, args.csv, args.record) if f]
@@ -390,6 +394,10 @@ def replay_command(args) -> int:
     with reader:
         meta = reader.metadata
         try:
+            stations = stations_file(args.stations) if args.stations else None
+        except CommandError as exc:
+            return fail(args.command, str(exc))
+        try:
             if args.constellation:
                 constellation = _load_constellation(args.constellation)
             elif "constellation" in meta:
@@ -399,6 +407,11 @@ def replay_command(args) -> int:
             config = _host_config(args, meta.get("host"))
         except (ValueError, KeyError, TypeError) as exc:
             return fail(args.command, f"{args.file}: metadata unusable: {type(exc).__name__}: {exc}")
+        try:
+            if stations is not None:
+                config = with_stations(config, stations)
+        except CommandError as exc:
+            return fail(args.command, str(exc))
         console = Console()
         files = [f for f in (args.out, args.csv) if f]
         writer = _open_outputs(args)
