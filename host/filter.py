@@ -206,8 +206,11 @@ class PoseTracker:
         accepted_any, gated_any, rms = False, False, float("nan")
         for h in self._hyps:
             h.predict(t_ref, self.q_scale * self.q_acc, self.q_scale * self.q_ang)
+        # A sweep older than the state (free-running stations: another station's sweep, whose
+        # window closed later, came first) is measured where the motion model puts it back then.
+        t_state = self._hyps[0].t
         if seen:
-            dts = [t - t_ref for t in tl]
+            dts = [t - t_state for t in tl]
             best = self._best_index()
             results = [self._update_one(h, station, axis, zl, dts, seen) for h in self._hyps]
             accepted_any, gated_any, rms = results[best]
@@ -232,7 +235,7 @@ class PoseTracker:
         self._prune()
         if axis == 1 and len(self.points) == 3 and len(self._hyps) < _MAX_HYPOTHESES:
             self._spawn_twins(station, t_ref)
-        return self._estimate(t_ref, rms, flags)
+        return self._estimate(max(t_ref, t_state), rms, flags)
 
     # -- internals ---------------------------------------------------------------------------
 

@@ -198,6 +198,7 @@ class HostPipeline:
         self._recent_poses: collections.deque[float] = collections.deque()
         self._now = 0.0
         self.stations: dict[int, StationPose] = self.config.station_poses()
+        self._one_station = list(self.stations) == [0] and self.stations[0].is_identity
 
     # -- public ------------------------------------------------------------------------------------
     def feed(self, data: bytes, arrival_s: float) -> list[PoseOutput]:
@@ -256,10 +257,6 @@ class HostPipeline:
                                     cycle_s=self._cycle_s(period_ticks, tick_hz))
         return PoseTracker(constellation, gate=self.config.gate_sigma, sigma=sigma, stations=self.stations,
                            calibrations=calibrations)
-
-    @property
-    def _one_station(self) -> bool:
-        return list(self.stations) == [0] and self.stations[0].is_identity
 
     def _cycle_s(self, period_ticks: int, tick_hz: float) -> float:
         """One revolution cycle: every configured station's turn (time division), seconds."""

@@ -93,17 +93,23 @@ def wandering(t):
 
 
 def sweep_frames(stations, sensors, trajectory, revolutions, *, noise_ticks=0.0, seed=0, first=1,
-                 extra=None):
-    """(frames (encoded, DeviceInfo first), truth [(time_s, R, p)] per Sweep): time division, the
-    k-th listed station in revolutions r with r mod N == k. extra(revolution) -> messages to add."""
+                 extra=None, free_running=None):
+    """(frames (encoded, DeviceInfo first), truth [(R, p)] per Sweep): time division, the k-th
+    listed station in revolutions r with r mod N == k. extra(revolution) -> messages to add.
+    free_running: instead every station sweeps every revolution, the k-th one's syncs that many
+    revolutions (a fraction) later, and the sweeps reach the host as their windows close (half a
+    revolution after their sync), so one station's sweep may come after a later one of another."""
     rng = np.random.default_rng(seed)
     n = len(stations)
     msgs = [protocol.DeviceInfo((1, 0, 0), TICK_HZ, 0, 15000, 115200, tuple(range(min(len(sensors), 4))))]
     truth, index = [], {s.id: 0 for s in stations}
-    for r in range(first, first + revolutions):
-        st = stations[r % n]
+    turns = ([(r, stations[r % n], 0) for r in range(first, first + revolutions)] if free_running is None else
+             [(r, st, round(lag * PERIOD)) for r in range(first, first + revolutions)
+              for st, lag in zip(stations, free_running)])
+    pending = []
+    for r, st, lag in turns:
         for axis in (0, 1):
-            sync = r * PERIOD + axis * PERIOD // 2
+            sync = r * PERIOD + axis * PERIOD // 2 + lag
             pulses = []
             for s in sensors:
                 t = sync / TICK_HZ + 0.25 / 15.0
@@ -117,11 +123,16 @@ def sweep_frames(stations, sensors, trajectory, revolutions, *, noise_ticks=0.0,
                 centre = round(a / (2 * math.pi) * PERIOD + rng.normal(0.0, noise_ticks) if noise_ticks else
                                a / (2 * math.pi) * PERIOD)
                 pulses.append(SensorPulse(centre - PULSE // 2, centre + PULSE // 2, PulseFlags.SEEN))
-            msgs.append(Sweep(axis, index[st.id], sync, PERIOD, tuple(pulses), base_station=st.id))
+            pending.append((sync + PERIOD // 2, Sweep(axis, index[st.id], sync, PERIOD, tuple(pulses),
+                                                       base_station=st.id)))
             index[st.id] += 1
             truth.append(trajectory(t))
-        if extra is not None:
-            msgs += extra(r)
+        if free_running is None:
+            msgs += [m for _, m in pending]
+            pending = []
+            if extra is not None:
+                msgs += extra(r)
+    msgs += [m for _, m in sorted(pending, key=lambda e: e[0])]
     frames = [protocol.encode(dataclasses.replace(m, seq=i & 0xFFFF)) for i, m in enumerate(msgs)]
     return frames, truth
 
@@ -196,6 +207,24 @@ def test_a_moving_object_is_tracked_in_the_room_frame(quad):
     alone = run(HostPipeline(quad, HostConfig(stations=(stations[0].config(),), angle_noise_ticks=50)), frames)
     alone_errors = [np.linalg.norm(o.estimate.position - wandering(o.time_s)[1]) for o in alone[20:]]
     assert all(o.stations == (0,) for o in alone) and np.median(errors) < 0.5 * np.median(alone_errors)
+
+
+def test_free_running_stations_sweeps_out_of_order_are_fused(quad):
+    """Free-running: both stations every revolution, station 1 half a revolution behind (its
+    azimuth sweep with station 0's elevation sweep), each sweep reaching the host when its window
+    closes: a sweep's crossings may be older than the one before it. No restart (board time goes
+    back only between stations), and the pose follows the motion."""
+    stations = [station(0), station(1)]
+    config = HostConfig(stations=tuple(s.config() for s in stations), angle_noise_ticks=20)
+    frames, _ = sweep_frames(stations, quad.positions, wandering, 300, noise_ticks=20, free_running=(0.0, 0.5))
+    last_crossing = [m.sync_tick + max(p.rise for p in m.pulses)
+                     for m in protocol.Decoder().feed(b"".join(frames)) if isinstance(m, Sweep)]
+    assert sum(b < a for a, b in zip(last_crossing, last_crossing[1:])) > 100   # the out-of-order case, often
+    pipeline = HostPipeline(quad, config)
+    outs = run(pipeline, frames)
+    assert pipeline.stats.board_resets == 0 and len(outs) > 1100
+    errors = [np.linalg.norm(o.estimate.position - wandering(o.time_s)[1]) for o in outs[40:]]
+    assert np.median(errors) < 5e-4 and np.percentile(errors, 99) < 2e-3
 
 
 def test_a_station_moved_in_the_config_moves_the_poses_with_it(quad):
