@@ -242,6 +242,15 @@ def _summary(pipeline: HostPipeline, link: SerialLink | None, writer: OutputSet,
             CalibrationSource.BROADCAST: "the base station's broadcast"}[source]
             + (f", applied {when - pipeline.devices[device].first_arrival_s:.1f} s after the device's first frame"
                if when is not None and source is CalibrationSource.BROADCAST else ""))
+    if len(pipeline.stations) > 1 or s.sweeps_by_station.keys() - {0}:
+        lines.append("  sweeps by base station: " + ", ".join(
+            f"{k} {n}" + ("" if k in pipeline.stations else " (no pose: dropped)")
+            for k, n in sorted(s.sweeps_by_station.items())))
+        for (device, station), source in sorted(s.station_calibration.items()):
+            lines.append(f"  device {device} base station {station} calibration: " + {
+                CalibrationSource.NONE: "none received (uncalibrated; [host.stations.calibration] sets one)",
+                CalibrationSource.CONFIG: "configured",
+                CalibrationSource.BROADCAST: "its broadcast"}[source])
     for device, status in sorted(s.status.items()):
         lines.append(f"  device {device} status: edges {status.edges_captured}, overwritten "
                      f"{status.captures_overwritten}, syncs {status.syncs_decoded} ok {status.syncs_rejected} "

@@ -169,6 +169,8 @@ def test_replay_with_stations_fuses_both_and_without_drops_station_1(tmp_path, c
     (tmp_path / "stations.toml").write_text(STATIONS_FILE)
     out = tmp_path / "poses.jsonl"
     assert main(["replay", str(rec), "--stations", str(tmp_path / "stations.toml"), "--out", str(out)]) == 0
+    err = capsys.readouterr().err
+    assert "sweeps by base station: 0 60, 1 60" in err and "device 0 base station 1 calibration: none received" in err
     poses = [json.loads(line) for line in out.read_text().splitlines()]
     assert len(poses) > 100 and poses[-1]["stations"] == [0, 1]
     assert np.linalg.norm(np.array(poses[-1]["position"]) - TRUE_P) < 1e-4
@@ -177,6 +179,7 @@ def test_replay_with_stations_fuses_both_and_without_drops_station_1(tmp_path, c
     assert main(["replay", str(rec), "--out", str(alone)]) == 0
     err = capsys.readouterr().err
     assert "dropped sweeps of base station 1" in err and "add [[host.stations]] or run dualsweep calibrate" in err
+    assert "sweeps by base station: 0 60, 1 60 (no pose: dropped)" in err
     poses = [json.loads(line) for line in alone.read_text().splitlines()]
     assert poses and all(p["stations"] == [0] for p in poses)
 
