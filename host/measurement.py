@@ -284,41 +284,30 @@ def predict_angles(points: np.ndarray, axis: int, calibration: Calibration = IDE
     else:
         a, b, c = q[..., 2], q[..., 1], q[..., 0]
     rho2 = a * a + b * b
-    gs, gc_ = calibration.gib_sin[axis], calibration.gib_cos[axis]
-    gib = bool(gs or gc_)
-    if not gib:
-        angle = np.arctan2(b, a) + calibration.phase[axis]
-    else:
-        phi = np.arctan2(b, a)
+    gs, gcos = calibration.gib_sin[axis], calibration.gib_cos[axis]
+    gib = bool(gs or gcos)
+    # Without gib terms the phase goes first (the order these numbers were always computed in);
+    # with them it comes last, the terms being of the plane angle φ.
+    angle = np.arctan2(b, a) + (0.0 if gib else calibration.phase[axis])
     t = math.tan(calibration.tilt[axis]) * (1.0 if axis == 0 else -1.0)   # a_2 = −x
-    if t == 0.0:
-        if gib:
-            angle = phi
-        elif not gradient:
-            return angle
-        if gradient:
-            ga, gb, gc = -b / rho2, a / rho2, np.zeros_like(a)
-    else:
+    if t != 0.0:
         rho = np.sqrt(rho2)
         w = c * t / rho
-        if gib:
-            angle = phi + np.arcsin(w)
-        else:
-            angle = angle + np.arcsin(w)
-            if not gradient:
-                return angle
-        if gradient:
-            k = 1.0 / np.sqrt(1.0 - w * w)
-            ga = -b / rho2 - w * k * a / rho2
-            gb = a / rho2 - w * k * b / rho2
-            gc = t * k / rho
+        angle = angle + np.arcsin(w)
     if gib:
-        # angle is the plane angle φ here: measured = φ + phase + gib terms, d/dφ = 1 + gs cos φ − gc sin φ
         sin, cos = np.sin(angle), np.cos(angle)
-        factor = 1.0 + gs * cos - gc_ * sin
-        angle = angle + calibration.phase[axis] + gs * sin + gc_ * cos
-        if not gradient:
-            return angle
+        factor = 1.0 + gs * cos - gcos * sin      # d measured / d φ
+        angle = angle + gs * sin + gcos * cos + calibration.phase[axis]
+    if not gradient:
+        return angle
+    if t == 0.0:
+        ga, gb, gc = -b / rho2, a / rho2, np.zeros_like(a)
+    else:
+        k = 1.0 / np.sqrt(1.0 - w * w)
+        ga = -b / rho2 - w * k * a / rho2
+        gb = a / rho2 - w * k * b / rho2
+        gc = t * k / rho
+    if gib:
         ga, gb, gc = ga * factor, gb * factor, gc * factor
     g = np.stack([ga, gb, gc] if axis == 0 else [gc, gb, ga], axis=-1)
     return angle, g
