@@ -204,3 +204,21 @@ def test_a_bad_stations_file_is_one_line_naming_file_and_key(command, content, w
     assert err.startswith(f"dualsweep {command[0]}: error: --stations {path}: ")
     for word in words:
         assert word in err, err
+
+
+def test_run_with_station_0_at_the_identity_is_the_run_without_stations(tmp_path, capsys):
+    """--stations replaces the rig's (none in the paper preset): station 0 at the identity is the
+    one-station host, so every figure but the machine's timings is the same."""
+    (tmp_path / "s.toml").write_text(STATIONS_FILE.split("\n\n")[0] + "\n")
+    summaries = []
+    for extra in ([], ["--stations", str(tmp_path / "s.toml")]):
+        assert main(["run", "--preset", "paper", "--duration", "0.6", "--seed", "3", "--json", *extra]) == 0
+        summary = json.loads(capsys.readouterr().out.replace("NaN", "null"))
+        summaries.append({k: v for k, v in summary.items() if k not in ("host_processing_p50_s", "realtime_factor")})
+    assert summaries[0] == summaries[1] and summaries[0]["poses"] > 10
+    # and it is used: the same station surveyed 0.3 m off moves every pose by those 0.3 m
+    (tmp_path / "s.toml").write_text(STATIONS_FILE.split("\n\n")[0].replace("[0.0, 0.0, 0.0]", "[0.3, 0.0, 0.0]") + "\n")
+    assert main(["run", "--preset", "paper", "--duration", "0.6", "--seed", "3", "--json",
+                 "--stations", str(tmp_path / "s.toml")]) == 0
+    moved = json.loads(capsys.readouterr().out.replace("NaN", "null"))
+    assert moved["position_rmse_m"] > 0.25 and summaries[0]["position_rmse_m"] < 0.1
