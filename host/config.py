@@ -152,7 +152,9 @@ def load_stations(path: str | Path) -> tuple[StationConfig, ...]:
         raise ConfigError(f"{path}: no [[host.stations]]; allowed: a TOML with one [[host.stations]] table per base "
                           f"station (id, position_m, orientation), as `dualsweep calibrate` writes")
     try:
-        stations = read_stations(Reader(host, "host"))
+        reader = Reader(host, "host")
+        stations = read_stations(reader)
+        reader.done()   # a stations file sets the stations only: other [host] keys would be ignored
         if not stations:
             raise ConfigError("host.stations is empty; allowed: 1 to 4 [[host.stations]] tables")
     except ConfigError as exc:

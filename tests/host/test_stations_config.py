@@ -104,6 +104,7 @@ def test_a_rig_takes_host_stations():
     ("[[hosts.stations]]\nid = 0\n", ["stations.toml", "no [[host.stations]]"]),
     ("[host]\ntiming = 'centre'\n", ["stations.toml", "no [[host.stations]]"]),
     ("[host]\nstations = []\n", ["stations.toml", "empty"]),
+    ("[host]\ntiming = 'rising'\n" + GOOD, ["stations.toml", "host: unknown key 'timing'; allowed: stations"]),
     ("[[host.stations]\n", ["stations.toml", "not valid TOML"]),
     ("[[host.stations]]\nid = 0\n", ["stations.toml", "host.stations[0].position_m is missing"]),
 ])
