@@ -93,12 +93,13 @@ def wandering(t):
 
 
 def sweep_frames(stations, sensors, trajectory, revolutions, *, noise_ticks=0.0, seed=0, first=1,
-                 extra=None, free_running=None):
+                 extra=None, free_running=None, blind=None):
     """(frames (encoded, DeviceInfo first), truth [(R, p)] per Sweep): time division, the k-th
     listed station in revolutions r with r mod N == k. extra(revolution) -> messages to add.
     free_running: instead every station sweeps every revolution, the k-th one's syncs that many
     revolutions (a fraction) later, and the sweeps reach the host as their windows close (half a
-    revolution after their sync), so one station's sweep may come after a later one of another."""
+    revolution after their sync), so one station's sweep may come after a later one of another.
+    blind(revolution, station id) -> True: that sweep sees no sensor (the object hidden from it)."""
     rng = np.random.default_rng(seed)
     n = len(stations)
     msgs = [protocol.DeviceInfo((1, 0, 0), TICK_HZ, 0, 15000, 115200, tuple(range(min(len(sensors), 4))))]
@@ -122,7 +123,9 @@ def sweep_frames(stations, sensors, trajectory, revolutions, *, noise_ticks=0.0,
                     t = t_new
                 centre = round(a / (2 * math.pi) * PERIOD + rng.normal(0.0, noise_ticks) if noise_ticks else
                                a / (2 * math.pi) * PERIOD)
-                pulses.append(SensorPulse(centre - PULSE // 2, centre + PULSE // 2, PulseFlags.SEEN))
+                hidden = blind is not None and blind(r, st.id)
+                pulses.append(SensorPulse(0, 0, PulseFlags(0)) if hidden else
+                              SensorPulse(centre - PULSE // 2, centre + PULSE // 2, PulseFlags.SEEN))
             pending.append((sync + PERIOD // 2, Sweep(axis, index[st.id], sync, PERIOD, tuple(pulses),
                                                        base_station=st.id)))
             index[st.id] += 1
@@ -191,6 +194,22 @@ def test_two_stations_converge_to_the_room_pose(quad):
     assert rotation_error(last.estimate.rotation, UP) < 1e-3
     assert last.stations == (0, 1) and {o.station for o in outs} == {0, 1}
     assert not last.estimate.ambiguous
+
+
+def test_stations_says_which_stations_the_estimate_used_lately(quad):
+    """Station 1 loses sight of the object from revolution 60 on: within 2 revolution cycles (4
+    revolutions) the poses say (0,) only, and the track goes on with station 0."""
+    stations = [station(0), station(1)]
+    config = HostConfig(stations=tuple(s.config() for s in stations))
+    frames, _ = sweep_frames(stations, quad.positions, still(UP, STILL_AT), 120, blind=lambda r, k: k == 1 and r >= 60)
+    outs = run(HostPipeline(quad, config), frames)
+    cycle_s = 2 * PERIOD / TICK_HZ
+    last_seen = max(o.time_s for o in outs if o.station == 1 and o.sweep_index < 60)
+    for o in outs[10:]:
+        expected = (0, 1) if o.time_s - last_seen <= 2 * cycle_s else (0,)
+        assert o.stations == expected, (o.time_s, o.stations)
+    assert outs[-1].stations == (0,) and np.linalg.norm(outs[-1].estimate.position - STILL_AT) < 1e-4
+    assert outs[-1].estimate.flags & TrackFlags.COASTING == 0
 
 
 def test_a_moving_object_is_tracked_in_the_room_frame(quad):
