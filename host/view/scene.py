@@ -9,11 +9,16 @@ import math
 
 import numpy as np
 
-POSE_KEYS = {"id", "time_s", "position", "quaternion", "seen", "truth"}
+POSE_KEYS = {"id", "time_s", "position", "quaternion", "seen", "truth", "station", "stations"}
+POSE_REQUIRED = {"id", "time_s", "position", "quaternion", "seen"}
 SCENE_KEYS = {"objects", "base_stations", "floor_z"}
 OBJECT_KEYS = {"id", "name", "sensors", "normals"}
-BASE_KEYS = {"id", "name", "position", "quaternion"}
+BASE_KEYS = {"id", "name", "position", "quaternion", "fan_half_angle_rad", "reach_m"}
 DECIMALS = 6            # micrometres and 1e-6 of a quaternion: far below what a screen shows
+# The fan's half angle when the scene does not give one: the paper's and the emulator's presets' 60 degrees
+# (the host is never told it: it is the station's optics, not a measurement).
+FAN_HALF_ANGLE_RAD = math.radians(60)
+REACH_M = 3.0           # how far the drawn field of view reaches: a display length, not the laser's range
 
 
 def _vector(value, length: int, where: str, rounded: bool = True) -> list[float]:
@@ -61,6 +66,27 @@ def _object_id(value, where: str) -> int:
     return int(value)
 
 
+def _number(value, where: str, low: float, high: float, allowed: str) -> float:
+    """A finite number in (low, high]; the error names the key, the value and ``allowed``."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.number)) \
+            or not math.isfinite(value) or not low < value <= high:
+        raise ValueError(f"{where} = {value!r}: must be {allowed}")
+    return float(value)
+
+
+def _base_station(base, where: str) -> dict:
+    _check_keys(base, BASE_KEYS, {"id"}, where)
+    bid = _object_id(base["id"], f"{where}.id")
+    return {"id": bid, "name": str(base.get("name", f"base station {bid}")),
+            "position": _vector(base.get("position", (0, 0, 0)), 3, f"{where}.position"),
+            "quaternion": _quaternion(base.get("quaternion", (1, 0, 0, 0)), f"{where}.quaternion"),
+            "fan_half_angle_rad": _number(base.get("fan_half_angle_rad", FAN_HALF_ANGLE_RAD),
+                                          f"{where}.fan_half_angle_rad", 0.0, math.pi / 2,
+                                          "a number of radians in (0, pi/2]"),
+            "reach_m": _number(base.get("reach_m", REACH_M), f"{where}.reach_m", 0.0, 1e3,
+                               "a number of metres in (0, 1000]")}
+
+
 def outline(sensors: np.ndarray) -> list[int]:
     """Sensor indices in order around the constellation's convex hull, in its best-fit plane."""
     pts = np.asarray(sensors, float)
@@ -92,18 +118,20 @@ def normalise_scene(scene: dict) -> dict:
     """Check a scene and return it as served.
 
     Keys: ``objects`` (list of {id, name?, sensors (N, 3) m, normals (N, 3)}), optional
-    ``base_stations`` (list of {id, name?, position? (3,) m, quaternion? (w, x, y, z)}; default one at
-    the origin) and ``floor_z`` (m, base frame, where the 20 cm grid is drawn; default -1.0).
+    ``base_stations`` (list of {id, name?, position? (3,) m, quaternion? (w, x, y, z) station->room,
+    fan_half_angle_rad? (default 60 degrees), reach_m? (default 3 m)}; default one at the origin) and
+    ``floor_z`` (m, room frame, where the 20 cm grid is drawn; default -1.0).
     """
     _check_keys(scene, SCENE_KEYS, {"objects"}, "scene")
+    stations = scene.get("base_stations", [{"id": 0}])
+    if not isinstance(stations, (list, tuple)):
+        raise ValueError(f"scene.base_stations = {stations!r}: must be a list of base stations")
     bases = []
-    for i, base in enumerate(scene.get("base_stations", [{"id": 0}])):
+    for i, base in enumerate(stations):
         where = f"scene.base_stations[{i}]"
-        _check_keys(base, BASE_KEYS, {"id"}, where)
-        bid = _object_id(base["id"], f"{where}.id")
-        bases.append({"id": bid, "name": str(base.get("name", f"base station {bid}")),
-                      "position": _vector(base.get("position", (0, 0, 0)), 3, f"{where}.position"),
-                      "quaternion": _quaternion(base.get("quaternion", (1, 0, 0, 0)), f"{where}.quaternion")})
+        bases.append(_base_station(base, where))
+        if any(b["id"] == bases[-1]["id"] for b in bases[:-1]):
+            raise ValueError(f"{where}.id = {bases[-1]['id']}: used twice; base station ids must be unique")
     objects, ids = [], set()
     if not isinstance(scene["objects"], (list, tuple)):
         raise ValueError(f"scene.objects must be a list of objects, got {type(scene['objects']).__name__}")
@@ -136,14 +164,43 @@ def scene_for(constellations: dict, *, floor_z: float = -1.0, base_stations: lis
     return scene
 
 
-def normalise_pose(pose: dict, sensor_counts: dict[int, int]) -> dict:
+def scene_stations(stations=None, *, fan_half_angle_rad: float = FAN_HALF_ANGLE_RAD) -> list[dict]:
+    """The scene's ``base_stations`` from the host's surveyed stations (HostConfig.stations: objects or
+    dicts with ``id``, ``position_m``, ``orientation`` (w, x, y, z) station->room); none: one at the identity."""
+    if not stations:
+        return [{"id": 0, "fan_half_angle_rad": fan_half_angle_rad}]
+    out = []
+    for i, station in enumerate(stations):
+        get = station.get if isinstance(station, dict) else (lambda key, s=station: getattr(s, key, None))
+        missing = [key for key in ("id", "position_m", "orientation") if get(key) is None]
+        if missing:
+            raise ValueError(f"stations[{i}]: missing {', '.join(missing)}; each station needs id, position_m "
+                             f"and orientation (w, x, y, z)")
+        out.append({"id": get("id"), "position": [float(v) for v in get("position_m")],
+                    "quaternion": [float(v) for v in get("orientation")],
+                    "fan_half_angle_rad": fan_half_angle_rad})
+    return out
+
+
+def _station_id(value, where: str, station_ids: set[int] | None) -> int:
+    sid = _object_id(value, where)
+    if station_ids is not None and sid not in station_ids:
+        known = ", ".join(map(str, sorted(station_ids))) or "none"
+        raise ValueError(f"{where} = {sid}: not a base station of the scene; scene base station ids: {known}")
+    return sid
+
+
+def normalise_pose(pose: dict, sensor_counts: dict[int, int], station_ids: set[int] | None = None) -> dict:
     """Check one pose against the scene.
 
-    Keys: ``id`` (an object of the scene), ``time_s``, ``position`` (3,) m in the base frame,
-    ``quaternion`` (w, x, y, z) object→base, ``seen`` (one bool per sensor: it saw the base station),
-    optional ``truth`` {position, quaternion} (an emulated run's ground truth, or None).
+    Keys: ``id`` (an object of the scene), ``time_s``, ``position`` (3,) m in the room frame,
+    ``quaternion`` (w, x, y, z) object→room, ``seen`` (one bool per sensor: it saw the laser),
+    optional ``truth`` {position, quaternion} (an emulated run's ground truth, or None), optional
+    ``station`` (the base station of the sweep that gave this pose, whose laser ``seen`` is about) and
+    ``stations`` (the stations the estimate used); both must be stations of the scene (``station_ids``;
+    None: not checked). Absent, they are None and the page draws no seen-by lines.
     """
-    _check_keys(pose, POSE_KEYS, POSE_KEYS - {"truth"}, "pose")
+    _check_keys(pose, POSE_KEYS, POSE_REQUIRED, "pose")
     oid = _object_id(pose["id"], "pose.id")
     if oid not in sensor_counts:
         known = ", ".join(map(str, sorted(sensor_counts))) or "none (call set_scene first)"
@@ -160,9 +217,17 @@ def normalise_pose(pose: dict, sensor_counts: dict[int, int]) -> dict:
         _check_keys(truth, {"position", "quaternion"}, {"position", "quaternion"}, "pose.truth")
         truth = {"position": _vector(truth["position"], 3, "pose.truth.position"),
                  "quaternion": _quaternion(truth["quaternion"], "pose.truth.quaternion")}
+    station = pose.get("station")
+    if station is not None:
+        station = _station_id(station, "pose.station", station_ids)
+    stations = pose.get("stations")
+    if stations is not None:
+        if isinstance(stations, (str, bytes, dict)) or not hasattr(stations, "__iter__"):
+            raise ValueError(f"pose.stations = {stations!r}: must be a list of base station ids")
+        stations = sorted({_station_id(s, f"pose.stations[{i}]", station_ids) for i, s in enumerate(stations)})
     return {"id": oid, "time_s": float(time_s), "position": _vector(pose["position"], 3, "pose.position"),
             "quaternion": _quaternion(pose["quaternion"], "pose.quaternion"),
-            "seen": [bool(s) for s in seen], "truth": truth}
+            "seen": [bool(s) for s in seen], "truth": truth, "station": station, "stations": stations}
 
 
 def normalise_stats(stats: dict) -> dict:

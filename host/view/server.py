@@ -40,15 +40,17 @@ class ViewServer:
     """Serves the live 3D view on host:port (loopback by default); port 0 picks a free port."""
 
     def __init__(self, host: str = "127.0.0.1", port: int = 8765, *, trail_points: int = 300,
-                 max_event_rate_hz: float = 60.0) -> None:
+                 max_event_rate_hz: float = 60.0, seen_window_s: float = 0.5) -> None:
         if not isinstance(port, int) or not 0 <= port <= 65535:
             raise ValueError(f"view port {port!r}: must be an integer 0..65535 (0 picks a free port)")
         if not isinstance(trail_points, int) or trail_points < 0:
             raise ValueError(f"trail_points {trail_points!r}: must be an integer >= 0")
         if not max_event_rate_hz > 0:
             raise ValueError(f"max_event_rate_hz {max_event_rate_hz!r}: must be > 0")
+        if not seen_window_s >= 0:
+            raise ValueError(f"seen_window_s {seen_window_s!r}: must be a number of seconds >= 0")
         self.host, self.port = host, port
-        self._state = _SharedState(trail_points)
+        self._state = _SharedState(trail_points, seen_window_s)
         self._min_interval_s = 1.0 / max_event_rate_hz
         self._httpd: _HTTPServer | None = None
         self._thread: threading.Thread | None = None
@@ -119,22 +121,39 @@ class ViewServer:
 # ---------------------------------------------------------------- shared state
 
 class _Track:
-    """One object's latest pose and its recent trail, each trail point tagged with its update number."""
+    """One object's latest pose and its recent trail, each trail point tagged with its update number, and
+    per sensor the board time each base station last saw it."""
 
-    __slots__ = ("sensors", "pose", "seq", "trail")
+    __slots__ = ("sensors", "pose", "seq", "trail", "last_seen")
 
     def __init__(self, sensors: int, trail_points: int) -> None:
         self.sensors = sensors
         self.pose: dict | None = None
         self.seq = 0
         self.trail: deque = deque(maxlen=trail_points)
+        self.last_seen: list[dict[int, float]] = [{} for _ in range(sensors)]
+
+    def seen_by(self, pose: dict, window_s: float) -> list[list[int]]:
+        """Note which sensors pose's station saw; per sensor the stations that saw it within window_s
+        of this pose's time. Each pose sees one station's sweep, so the accumulation happens here, on
+        every pose, not in a browser that may only get the latest one."""
+        now, station = pose["time_s"], pose["station"]
+        out = []
+        for last, seen in zip(self.last_seen, pose["seen"]):
+            if station is not None and seen:
+                last[station] = now
+            for s in [s for s, t in last.items() if not now - window_s <= t <= now]:
+                del last[s]   # too old, or "later" than now: the board's clock restarted
+            out.append(sorted(last))
+        return out
 
 
 class _SharedState:
     """The state the host writes and the browser connections read, with one lock and one condition."""
 
-    def __init__(self, trail_points: int) -> None:
+    def __init__(self, trail_points: int, seen_window_s: float) -> None:
         self.trail_points = trail_points
+        self.seen_window_s = seen_window_s
         self.cond = threading.Condition()
         self.seq = 0          # bumped on every change; a connection sends what is newer than it saw
         self.scene: dict | None = None
@@ -156,7 +175,8 @@ class _SharedState:
     def set_scene(self, scene: dict) -> None:
         with self.cond:
             self.seq += 1
-            self.scene, self.scene_seq = {**scene, "trail_points": self.trail_points}, self.seq
+            self.scene, self.scene_seq = ({**scene, "trail_points": self.trail_points,
+                                           "seen_window_s": self.seen_window_s}, self.seq)
             self.tracks = {o["id"]: _Track(len(o["sensors"]), self.trail_points) for o in scene["objects"]}
             self.cond.notify_all()
 
@@ -166,13 +186,15 @@ class _SharedState:
         # Check everything before changing anything: a bad pose leaves the state as it was.
         with self.cond:
             counts = {o["id"]: len(o["sensors"]) for o in self.scene["objects"]} if self.scene else {}
-        checked = [normalise_pose(p, counts) for p in poses]
+            stations = {b["id"] for b in self.scene["base_stations"]} if self.scene else set()
+        checked = [normalise_pose(p, counts, stations) for p in poses]
         with self.cond:
             for pose in checked:
                 track = self.tracks.get(pose["id"])
                 if track is None or track.sensors != len(pose["seen"]):   # the scene was replaced meanwhile
                     continue
                 self.seq += 1
+                pose["seen_by"] = track.seen_by(pose, self.seen_window_s)
                 track.pose, track.seq = pose, self.seq
                 truth = pose["truth"]["position"] if pose["truth"] else None
                 track.trail.append((self.seq, pose["position"], truth))

@@ -1,5 +1,6 @@
 // dualsweep live view: canvas 2D with a hand-written perspective camera, fed by Server-Sent Events.
-// Base frame: x right, y forward, z up, metres. Poses: R object->base from a w-first quaternion, p.
+// Room frame: x right, y forward, z up, metres (one station at the identity: its own frame). Poses: R
+// object->room from a w-first quaternion, p. Each base station: its pose station->room, the same way.
 "use strict";
 (function () {
   const COLOR = {
@@ -9,6 +10,12 @@
     unseenEdge: "#8a929c", base: "#c9d1db", x: "#ff5a5a", y: "#5ad25a", z: "#5a8cff",
     drop: "rgba(200,210,220,0.25)", label: "#aab4c0",
   };
+  // One colour per base station (by id), for its box, its field of view and the lines to what it sees.
+  const STATION_COLORS = ["#ff8c42", "#a98bff", "#5ee0c0", "#e8e8e8"];
+  const stationColor = (id) => STATION_COLORS[id % STATION_COLORS.length];
+  const FOV_ALPHA = 0.07;       // the field of view's surfaces: faint, so objects behind stay visible
+  const SEEN_BY_ALPHA = 0.75;
+  const ARC_STEPS = 24;
   const NEAR = 0.01;            // metres: geometry closer to the eye than this is clipped
   const MAX_GRID_HALF = 25;     // metres: the grid never grows past this
   const LABELS_UP_TO = 16;      // objects: beyond this, names would only clutter
@@ -19,7 +26,7 @@
   const view = {
     scene: null, objects: new Map(), stats: {}, connected: false, frames: 0, dirty: true,
     poseCount: 0, rate: {poses: 0, frames: 0, t0: performance.now(), poses0: 0, frames0: 0},
-    grid: null, lastPanel: 0, width: 0, height: 0,
+    grid: null, lastPanel: 0, width: 0, height: 0, drawnStations: [],
   };
   const cam = {yaw: -60 * Math.PI / 180, pitch: 25 * Math.PI / 180, distance: 4, target: [0, 1.5, -0.5],
                fovY: 50 * Math.PI / 180, userMoved: false, fittedToPoses: false};
@@ -89,6 +96,7 @@
     const defs = scene ? scene.objects : [];
     view.objects = new Map(defs.map((o) => [o.id, {def: o, pose: null, trail: [], truthTrail: [], drawn: null}]));
     view.grid = null;
+    if (scene) document.getElementById("seen-window").textContent = String(scene.seen_window_s);
     cam.fittedToPoses = false;
     if (!cam.userMoved) fit();
     view.dirty = true;
@@ -228,7 +236,44 @@
     return s[1];
   }
 
+  // The fan's reach in the station's frame: azimuth 0..pi (in front, +y), elevation within +- the fan's
+  // half angle, out to reach_m. Outlines: the top and bottom cones' far arcs, three far meridians
+  // (azimuth 0, pi/2, pi) and the rays from the station to the corners; surfaces: the two cones.
+  function fovGeometry(b) {
+    const R = rotation(b.quaternion), h = b.fan_half_angle_rad, r = b.reach_m;
+    const at = (az, el) => transform(R, b.position, [r * Math.cos(el) * Math.cos(az), r * Math.cos(el) * Math.sin(az),
+                                                     r * Math.sin(el)]);
+    const arc = (el) => Array.from({length: ARC_STEPS + 1}, (_, i) => at(Math.PI * i / ARC_STEPS, el));
+    const meridian = (az) => Array.from({length: ARC_STEPS / 2 + 1}, (_, i) => at(az, -h + 2 * h * i / (ARC_STEPS / 2)));
+    const top = arc(h), bottom = arc(-h);
+    const corners = [top[0], top[ARC_STEPS], bottom[0], bottom[ARC_STEPS]];
+    return {top, bottom, corners, meridians: [0, Math.PI / 2, Math.PI].map(meridian),
+            rays: [...corners, top[ARC_STEPS / 2], bottom[ARC_STEPS / 2]]};
+  }
+
+  function fillFan(apex, arc, color) {
+    const screen = [apex, ...arc].map(project);
+    if (screen.some((s) => !s)) return;   // partly behind the eye: the outline (clipped) is enough
+    ctx.beginPath(); ctx.moveTo(...screen[0]);
+    for (const s of screen.slice(1)) ctx.lineTo(...s);
+    ctx.closePath();
+    ctx.globalAlpha = FOV_ALPHA; ctx.fillStyle = color; ctx.fill(); ctx.globalAlpha = 1;
+  }
+
+  function drawFieldOfView(b, color) {
+    const g = fovGeometry(b);
+    fillFan(b.position, g.top, color);
+    fillFan(b.position, g.bottom, color);
+    ctx.beginPath();
+    for (const line of [g.top, g.bottom, ...g.meridians]) strokePolyline(line);
+    for (const tip of g.rays) strokePolyline([b.position, tip]);
+    ctx.globalAlpha = 0.45; ctx.strokeStyle = color; ctx.lineWidth = 1; ctx.stroke(); ctx.globalAlpha = 1;
+    return g;
+  }
+
   function drawBaseStation(b) {
+    const color = stationColor(b.id);
+    const fov = drawFieldOfView(b, color);
     const R = rotation(b.quaternion), h = 0.05;
     const corner = (i) => transform(R, b.position, [(i & 1 ? h : -h), (i & 2 ? h : -h), (i & 4 ? h : -h)]);
     ctx.beginPath();
@@ -237,7 +282,7 @@
       const s = segment(corner(i), corner(j));
       if (s) { ctx.moveTo(...s[0]); ctx.lineTo(...s[1]); }
     }
-    ctx.strokeStyle = COLOR.base; ctx.lineWidth = 1.2; ctx.stroke();
+    ctx.strokeStyle = color; ctx.lineWidth = 1.5; ctx.stroke();
     ctx.font = "12px system-ui, sans-serif";
     for (const [k, name] of [[0, "x"], [1, "y"], [2, "z"]]) {
       const axis = [0, 0, 0]; axis[k] = 0.4;
@@ -245,7 +290,34 @@
       if (tip) { ctx.fillStyle = COLOR[name]; ctx.fillText(name, tip[0] + 4, tip[1] + 4); }
     }
     const at = project(transform(R, b.position, [0, 0, -h]));
-    if (at) { ctx.fillStyle = COLOR.label; ctx.fillText(b.name, at[0] + 8, at[1] + 16); }
+    if (at) { ctx.fillStyle = color; ctx.fillText(b.name, at[0] + 8, at[1] + 16); }
+    view.drawnStations.push({id: b.id, name: b.name, color, position: b.position, quaternion: b.quaternion,
+                             fan_half_angle_rad: b.fan_half_angle_rad, reach_m: b.reach_m,
+                             screen: project(b.position), fov_corners_world: fov.corners,
+                             fov_corners_screen: fov.corners.map(project)});
+  }
+
+  // A thin line from each sensor to every station that saw it lately (the host's seen_by), in the
+  // station's colour; drawn under the constellation so the sensor dots stay on top.
+  function drawSeenBy(pose, world) {
+    const lines = [];
+    if (!pose.seen_by) return lines;
+    const stations = new Map(view.scene.base_stations.map((b) => [b.id, b]));
+    ctx.lineWidth = 1.5; ctx.globalAlpha = SEEN_BY_ALPHA;
+    pose.seen_by.forEach((ids, i) => {
+      for (const id of ids) {
+        const b = stations.get(id);
+        if (!b) continue;
+        const s = segment(world[i], b.position);
+        lines.push({sensor: i, station: id, from: world[i], to: b.position, from_screen: s && s[0],
+                    to_screen: s && s[1]});
+        if (!s) continue;
+        ctx.beginPath(); ctx.moveTo(...s[0]); ctx.lineTo(...s[1]);
+        ctx.strokeStyle = stationColor(id); ctx.stroke();
+      }
+    });
+    ctx.globalAlpha = 1;
+    return lines;
   }
 
   function drawConstellation(world, outline, stroke, fill, dashed) {
@@ -289,6 +361,7 @@
     drawLine(p, [p[0], p[1], z], COLOR.drop, 1);   // a drop line to the floor gives the eye depth
     const R = rotation(pose.quaternion);
     const world = def.sensors.map((s) => transform(R, p, s));
+    const seenBy = drawSeenBy(pose, world);
     const screen = drawConstellation(world, def.outline, COLOR.estimate, COLOR.estimateFill, false);
     // Sensor dots are about 1.5 cm across, within 2..5 px, so far objects keep their outline visible.
     const depth = toCamera(p)[2];
@@ -306,7 +379,8 @@
     }
     obj.drawn = {id: def.id, name: def.name, time_s: pose.time_s, position: p, quaternion: pose.quaternion,
                  seen: pose.seen, screen: at, sensors_world: world, sensors_screen: screen, truth,
-                 trail_length: obj.trail.length};
+                 trail_length: obj.trail.length, station: pose.station ?? null, stations: pose.stations ?? null,
+                 seen_by: pose.seen_by ?? null, seen_by_lines: seenBy};
   }
 
   function draw() {
@@ -316,6 +390,7 @@
     ctx.fillRect(0, 0, view.width, view.height);
     if (view.scene) {
       drawGrid();
+      view.drawnStations = [];
       for (const b of view.scene.base_stations) drawBaseStation(b);
       const live = [...view.objects.values()].filter((o) => o.pose);
       for (const o of view.objects.values()) if (!o.pose) o.drawn = null;
@@ -376,10 +451,15 @@
       const p = o.pose.position, seen = o.pose.seen.filter(Boolean).length;
       let text = `${mm(p[0])}, ${mm(p[1])}, ${mm(p[2])} mm · ${seen}/${o.pose.seen.length}`;
       if (o.pose.truth) text += ` · err ${mm(Math.hypot(...sub(p, o.pose.truth.position)))} mm`;
+      if (o.pose.stations) text += ` · stations: ${o.pose.stations.length ? o.pose.stations.join(", ") : "none"}`;
       return [`${o.def.id} · ${o.def.name}`, text];
     });
     if (live.length > 12) list.push([`+ ${live.length - 12} more`, ""]);
     rows(document.getElementById("objects"), list);
+    const bases = view.scene ? view.scene.base_stations : [];
+    rows(document.getElementById("stations"), bases.map((b) => [`${b.id} · ${b.name}`,
+      `${b.position.map(mm).join(", ")} mm`]));
+    document.querySelectorAll("#stations tr").forEach((tr, i) => { tr.cells[0].style.color = stationColor(bases[i].id); });
   }
 
   function tick(now) {
@@ -394,6 +474,7 @@
       return {
         frames: view.frames, connected: view.connected, stats: view.stats,
         scene_objects: view.scene ? view.scene.objects.length : 0,
+        stations: view.scene ? view.drawnStations : [],
         camera: basis && {eye: basis.eye, target: cam.target, up: [0, 0, 1], fov_y: cam.fovY,
                           width: view.width, height: view.height},
         objects: [...view.objects.values()].filter((o) => o.drawn).map((o) => o.drawn),

@@ -147,8 +147,11 @@ def test_scene_endpoint_serves_the_checked_scene(server):
     assert status == 200 and ctype == "application/json"
     scene = json.loads(body)
     assert scene["floor_z"] == -1.4 and scene["grid_m"] == 0.2 and scene["trail_points"] == 300
+    # No base_stations: one at the origin, its fan's half angle the paper's 60 degrees, drawn 3 m out.
     assert scene["base_stations"] == [{"id": 0, "name": "base station 0", "position": [0.0, 0.0, 0.0],
-                                       "quaternion": [1.0, 0.0, 0.0, 0.0]}]
+                                       "quaternion": [1.0, 0.0, 0.0, 0.0],
+                                       "fan_half_angle_rad": pytest.approx(math.pi / 3), "reach_m": 3.0}]
+    assert scene["seen_window_s"] == 0.5
     tri, quad, square = scene["objects"]
     assert tri["sensors"] == [[-0.06, -0.035, 0.0], [0.06, -0.035, 0.0], [0.0, 0.07, 0.0]]
     assert tri["normals"] == [[0.0, 0.0, 1.0]] * 3
