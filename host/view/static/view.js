@@ -247,7 +247,7 @@
     const meridian = (az) => Array.from({length: ARC_STEPS / 2 + 1}, (_, i) => at(az, -h + 2 * h * i / (ARC_STEPS / 2)));
     const top = arc(h), bottom = arc(-h);
     const corners = [top[0], top[ARC_STEPS], bottom[0], bottom[ARC_STEPS]];
-    return {top, bottom, corners, meridians: [0, Math.PI / 2, Math.PI].map(meridian),
+    return {top, bottom, corners, front: at(Math.PI / 2, 0), meridians: [0, Math.PI / 2, Math.PI].map(meridian),
             rays: [...corners, top[ARC_STEPS / 2], bottom[ARC_STEPS / 2]]};
   }
 
@@ -293,7 +293,7 @@
     if (at) { ctx.fillStyle = color; ctx.fillText(b.name, at[0] + 8, at[1] + 16); }
     view.drawnStations.push({id: b.id, name: b.name, color, position: b.position, quaternion: b.quaternion,
                              fan_half_angle_rad: b.fan_half_angle_rad, reach_m: b.reach_m,
-                             screen: project(b.position), fov_corners_world: fov.corners,
+                             screen: project(b.position), fov_corners_world: fov.corners, fov_front_world: fov.front,
                              fov_corners_screen: fov.corners.map(project)});
   }
 

@@ -120,6 +120,12 @@ def test_object_appears_and_moves_as_published(browser, server, tmp_path):
     state = wait_for(browser, lambda s: at(s, 4, a), "the object at its first pose")
     obj, camera = drawn(state, 4), state["camera"]
     assert obj["seen"] == [True, False, True, False]
+    # A pose naming no station (as before several stations) draws no seen-by line; the scene's default
+    # station sits at the origin, its 60 degree fan's corners 3 m out at (+-1.5, 0, +-2.598).
+    assert obj["station"] is None and obj["seen_by_lines"] == []
+    [base] = state["stations"]
+    assert np.allclose(base["fov_corners_world"], [(1.5, 0, 2.598076), (-1.5, 0, 2.598076), (1.5, 0, -2.598076),
+                                                   (-1.5, 0, -2.598076)], atol=1e-6)
     assert np.allclose(obj["sensors_world"][0], (0.05, 0.95, 0.0), atol=1e-6)
     assert np.allclose(obj["sensors_world"][1], (0.05, 1.05, 0.0), atol=1e-6)
     assert np.allclose(obj["sensors_world"][3], (-0.05, 0.95, 0.03), atol=1e-6)
@@ -254,3 +260,97 @@ def test_mouse_orbits_and_zooms_the_camera(browser, server):
     zoomed = wait_for(browser, lambda s: distance(s["camera"]) > distance(orbited["camera"]) * 1.1,
                       "the camera moving away after scrolling down")
     assert np.allclose(zoomed["camera"]["target"], orbited["camera"]["target"])
+
+
+STATION_RGB = {0: (0xFF, 0x8C, 0x42), 1: (0xA9, 0x8B, 0xFF)}   # the page's colours for stations 0 and 1
+
+
+def lines_of(obj):
+    return sorted((line["sensor"], line["station"]) for line in obj["seen_by_lines"])
+
+
+def block(browser, centre, half=3):
+    """The canvas' RGB over a (2 half + 1)^2 pixel square about a CSS pixel."""
+    return browser.execute_script(
+        "const [x, y, h] = arguments, out = [];"
+        "for (let dy = -h; dy <= h; dy++) for (let dx = -h; dx <= h; dx++)"
+        "  out.push(window.dualsweepView.pixel(x + dx, y + dy).slice(0, 3));"
+        "return out;", float(centre[0]), float(centre[1]), half)
+
+
+def violet(rgb):   # station 1's colour, alone or blended over the background; not the estimate's blue
+    r, g, b = rgb
+    return b > 120 and b > r + 30 and r > g
+
+
+def test_two_stations_their_fields_of_view_and_which_sees_each_sensor(browser, server, tmp_path):
+    # Station 0 at (-1, -1, 1) with the identity orientation (looks along +y), the default fan (60
+    # degrees, drawn 3 m out); station 1 at (1, 2, 1) turned half a turn about z (looks along -y;
+    # its x is room -x), a 45 degree fan drawn 2 m out.
+    server.set_scene(scene_for({7: QUAD}, floor_z=0.0, base_stations=[
+        {"id": 0, "position": [-1, -1, 1]},
+        {"id": 1, "position": [1, 2, 1], "quaternion": [0, 0, 0, 1], "fan_half_angle_rad": math.pi / 4,
+         "reach_m": 2.0}]))
+    browser.get(server.url)
+    state = wait_for(browser, lambda s: len(s["stations"]) == 2, "both base stations")
+    st0, st1 = sorted(state["stations"], key=lambda b: b["id"])
+    # Field-of-view corners, in the page's order (top at azimuth 0, top at pi, bottom at 0, bottom at
+    # pi): station point r (cos el cos az, cos el sin az, sin el), turned and moved into the room.
+    s60, c60, s45 = math.sin(math.pi / 3), 0.5, math.sqrt(0.5)
+    assert np.allclose(st0["fov_corners_world"], [(-1 + 3 * c60, -1, 1 + 3 * s60), (-1 - 3 * c60, -1, 1 + 3 * s60),
+                                                  (-1 + 3 * c60, -1, 1 - 3 * s60), (-1 - 3 * c60, -1, 1 - 3 * s60)],
+                       atol=1e-9)
+    assert np.allclose(st1["fov_corners_world"], [(1 - 2 * s45, 2, 1 + 2 * s45), (1 + 2 * s45, 2, 1 + 2 * s45),
+                                                  (1 - 2 * s45, 2, 1 - 2 * s45), (1 + 2 * s45, 2, 1 - 2 * s45)],
+                       atol=1e-9)
+    # The fan's central ray at reach: in front of each station, i.e. along its +y.
+    assert np.allclose(st0["fov_front_world"], (-1, 2, 1)) and np.allclose(st1["fov_front_world"], (1, 0, 1))
+    for st in (st0, st1):
+        assert np.allclose(st["screen"], pinhole(state["camera"], st["position"]), atol=0.5)
+        for world, screen in zip(st["fov_corners_world"], st["fov_corners_screen"]):
+            assert screen is not None and np.allclose(screen, pinhole(state["camera"], world), atol=0.5)
+    assert st0["color"] != st1["color"]
+    wait_for(browser, lambda s: all(t in browser.find_element("id", "stations").text
+                                    for t in ("0 · base station 0", "-1000, -1000, 1000 mm",
+                                              "1 · base station 1", "1000, 2000, 1000 mm")),
+             "both stations in the side panel")
+
+    # Three sweeps published back to back (the page may get only the last pose): station 0 sees
+    # sensors 0, 1; station 1 sees 1, 2; station 0 sees 0 again. So, within the 0.5 s window: sensor 0
+    # by station 0, sensor 1 by both, sensor 2 by station 1 only, sensor 3 by none: four lines.
+    p = (0.0, 0.5, 1.0)
+    sensors = np.array(p) + QUAD.positions     # identity orientation
+    server.publish([{**pose(7, p, seen=(True, True, False, False), t=2.0), "station": 0, "stations": [0]}])
+    server.publish([{**pose(7, p, seen=(False, True, True, False), t=2.1), "station": 1, "stations": [0, 1]}])
+    server.publish([{**pose(7, p, seen=(True, False, False, False), t=2.2), "station": 0, "stations": [0, 1]}])
+    state = wait_for(browser, lambda s: drawn(s, 7) and drawn(s, 7)["time_s"] == 2.2, "the third sweep's pose")
+    obj = drawn(state, 7)
+    assert lines_of(obj) == [(0, 0), (1, 0), (1, 1), (2, 1)]
+    [only] = [line for line in obj["seen_by_lines"] if line["sensor"] == 2]
+    assert only["station"] == 1 and np.allclose(only["to"], (1, 2, 1)) and np.allclose(only["from"], sensors[2])
+    for line in obj["seen_by_lines"]:
+        assert np.allclose(line["from"], sensors[line["sensor"]], atol=1e-6)
+        assert np.allclose(line["to"], [(-1, -1, 1), (1, 2, 1)][line["station"]])
+        assert np.allclose(line["from_screen"], pinhole(state["camera"], line["from"]), atol=0.5)
+        assert np.allclose(line["to_screen"], pinhole(state["camera"], line["to"]), atol=0.5)
+    assert obj["stations"] == [0, 1]
+    wait_for(browser, lambda s: "stations: 0, 1" in browser.find_element("id", "objects").text,
+             "the stations the estimate used in the side panel")
+    # On the canvas: station 1's colour halfway along sensor 2's line.
+    halfway = (np.array(only["from_screen"]) + np.array(only["to_screen"])) / 2
+    assert any(violet(rgb) for rgb in block(browser, halfway)), block(browser, halfway)
+    shot = tmp_path / "view-two-stations.png"
+    browser.save_screenshot(str(shot))
+    print(f"screenshot: {shot}")
+
+    # 0.45 s later station 0 sees sensor 3 only: the window (from 2.15 s) keeps station 0's sweep of
+    # 2.2 s (sensor 0) and drops those of 2.0 and 2.1 s. Two lines, both to station 0; station 1's are gone.
+    server.publish([{**pose(7, p, seen=(False, False, False, True), t=2.65), "station": 0, "stations": [0]}])
+    state = wait_for(browser, lambda s: drawn(s, 7)["time_s"] == 2.65, "the fourth sweep's pose")
+    assert lines_of(drawn(state, 7)) == [(0, 0), (3, 0)]
+    assert not any(violet(rgb) for rgb in block(browser, halfway)), block(browser, halfway)
+    wait_for(browser, lambda s: "stations: 0" in browser.find_element("id", "objects").text
+             and "stations: 0, 1" not in browser.find_element("id", "objects").text,
+             "the estimate's stations updated in the side panel")
+    errors = [e for e in browser.get_log("browser") if e["level"] == "SEVERE"]
+    assert not errors, errors
