@@ -81,9 +81,9 @@ class Console:
         self._clear()
 
 
-def start_view(port: int, constellations: dict):
-    """Serve the live view on 127.0.0.1:port for these {object id: Constellation}; prints its address (a port
-    that cannot be bound is a CommandError)."""
+def start_view(port: int, constellations: dict, base_stations: list | None = None):
+    """Serve the live view on 127.0.0.1:port for these {object id: Constellation} and base stations (the
+    scene's list, host.view.scene_stations); prints its address (a port that cannot be bound is a CommandError)."""
     from host.view import ViewServer, scene_for
 
     try:
@@ -91,5 +91,5 @@ def start_view(port: int, constellations: dict):
     except OSError as exc:  # the port taken, or not ours to bind
         raise CommandError(exc.strerror or str(exc)) from None
     print(f"live view: {view.url}", file=sys.stderr)
-    view.set_scene(scene_for(constellations))
+    view.set_scene(scene_for(constellations, base_stations=base_stations))
     return view

@@ -16,6 +16,7 @@ from host.link import Chunk, LinkEvent, LinkEventKind, SerialLink
 from host.outputs import OutputError, OutputSet, PoseWriter, check_output, open_outputs
 from host.pipeline import CalibrationSource, EventLevel, HostPipeline
 from host.recording import Recorder, RecordingReader, RecordKind
+from host.view import scene_stations
 
 from .cli_errors import (CommandError, add_output_option, add_stations_option, fail, positive_int, seconds,
                          stations_file, tcp_port, with_stations)
@@ -112,6 +113,7 @@ class _Session:
         self.view = None  # a host.view.ViewServer, when --view
         self.view_ids: set[int] = set()
         self.view_constellation = None
+        self.view_stations: list | None = None  # the scene's base stations: the pipeline's own
 
     def data(self, data: bytes, time_ns: int) -> None:
         """Bytes that arrived at time_ns."""
@@ -126,7 +128,8 @@ class _Session:
             if not ids <= self.view_ids:  # a board the scene does not show yet: add it
                 from host.view import scene_for
                 self.view_ids |= ids
-                self.view.set_scene(scene_for({i: self.view_constellation for i in sorted(self.view_ids)}))
+                self.view.set_scene(scene_for({i: self.view_constellation for i in sorted(self.view_ids)},
+                                              base_stations=self.view_stations))
             self.view.publish([view_pose(p) for p in poses])
         self.report_events()
         if self.link is not None:
@@ -265,7 +268,8 @@ def view_pose(p) -> dict:
     """A pipeline PoseOutput as the live view takes it."""
     e = p.estimate
     return {"id": p.object_id, "time_s": p.time_s, "position": [float(v) for v in e.position],
-            "quaternion": [float(v) for v in e.quaternion], "seen": list(p.seen)}
+            "quaternion": [float(v) for v in e.quaternion], "seen": list(p.seen),
+            "station": p.station, "stations": list(p.stations)}
 
 
 def _open_outputs(args) -> OutputSet:
@@ -315,7 +319,9 @@ def track_command(args) -> int:
         pipeline = HostPipeline(constellation, config)
         session = _Session(pipeline, writer, console, recorder, link)
         if args.view:
-            session.view = start_view(args.view_port, {})
+            session.view_stations = scene_stations([{"id": k, "position_m": v.position, "orientation": v.orientation}
+                                                    for k, v in sorted(pipeline.stations.items())])
+            session.view = start_view(args.view_port, {}, session.view_stations)
             session.view_constellation = constellation
         console.say(f"tracking {args.port} at {args.baud} baud with constellation {constellation.name!r} "
                     f"({constellation.size} sensors); Ctrl-C to stop")
