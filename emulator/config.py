@@ -1,5 +1,9 @@
-"""The world's configuration: base station, optics, front end, imperfections, occluders and objects
+"""The world's configuration: base stations, optics, front end, imperfections, occluders and objects
 (each object's trajectory config is in trajectory_config.py).
+
+One base station is `[base_station]` (at the identity: room frame = station frame); up to four are
+`[[base_stations]]`, each with its pose in the room frame, and `[room] sharing` says how they share
+it (docs/architecture.md, "Several base stations").
 
 `WorldConfig.from_table` validates a parsed TOML table (a rig without `seed`, `[board]`, `[host]`);
 every error names the key path, the bad value and what is allowed, and unknown keys are rejected.
@@ -7,13 +11,17 @@ All values are SI (metres, seconds, radians, watts, volts). Configs are frozen a
 """
 from __future__ import annotations
 
+import enum
 import math
 from dataclasses import dataclass, field
 from typing import Any
 
-from protocol.config_reader import Reader, read_table
+import numpy as np
+
+from protocol.config_reader import ConfigError, Reader, read_table
 from protocol.constellation import Constellation
 
+from .station_pose import look_at_matrix, matrix_to_quaternion, quaternion_to_matrix
 from .trajectory_config import read_trajectory
 
 from protocol import sync_code as sync
@@ -34,26 +42,6 @@ class RotorConfig:
     def read(cls, r: Reader) -> RotorConfig:
         c = cls(r.vector("axis_offset_m", [0.0, 0.0, 0.0], lo=-0.5, hi=0.5),
                 r.number("fan_tilt_rad", 0.0, -0.2, 0.2))
-        r.done()
-        return c
-
-
-@dataclass(frozen=True)
-class BaseStationConfig:
-    """Rotor rate, start, base-station code and the mounting of both rotors."""
-
-    rotor_rate_hz: float = 15.0
-    first_sync_s: float = 0.001      # R1 passes azimuth 0 for the first time (lasers on from then)
-    station_id: int = 0              # sync code, selects the pair spacing (protocol.sync_code)
-    azimuth_rotor: RotorConfig = RotorConfig()
-    elevation_rotor: RotorConfig = RotorConfig()
-
-    @classmethod
-    def read(cls, r: Reader) -> BaseStationConfig:
-        rate = r.number("rotor_rate_hz", 15.0, 1.0, sync.MAX_ROTOR_RATE_HZ)
-        c = cls(rate, r.number("first_sync_s", 0.001, 0.0, 10.0),
-                r.integer("station_id", 0, 0, len(sync.STATION_SPACING_S) - 1),
-                RotorConfig.read(r.sub("azimuth_rotor")), RotorConfig.read(r.sub("elevation_rotor")))
         r.done()
         return c
 
@@ -175,6 +163,103 @@ class ImperfectionsConfig:
         return c
 
 
+MAX_STATIONS = len(sync.STATION_SPACING_S)  # one sync code per station
+
+
+class Sharing(enum.Enum):
+    """How several base stations share the room (docs/architecture.md, "Several base stations")."""
+
+    TIME_DIVISION = "time-division"   # locked to station 0, active in turn by whole revolutions
+    FREE_RUNNING = "free-running"     # each on its own timeline, always on
+
+
+@dataclass(frozen=True)
+class BaseStationConfig:
+    """Rotor rate, start, base-station code, the mounting of both rotors and the station's room pose."""
+
+    rotor_rate_hz: float = 15.0
+    first_sync_s: float = 0.001      # R1 passes azimuth 0 for the first time (lasers on from then)
+    station_id: int = 0              # sync code, selects the pair spacing (protocol.sync_code)
+    azimuth_rotor: RotorConfig = RotorConfig()
+    elevation_rotor: RotorConfig = RotorConfig()
+    position_m: tuple[float, float, float] = (0.0, 0.0, 0.0)         # room frame
+    orientation: tuple[float, float, float, float] = (1.0, 0.0, 0.0, 0.0)  # unit quaternion, station -> room
+    imperfections: ImperfectionsConfig | None = None  # this station's own; None: the world's [imperfections]
+
+    @property
+    def rotation(self) -> np.ndarray:
+        """R (3, 3): room_point = R @ station_point + position_m."""
+        return quaternion_to_matrix(self.orientation)
+
+    @property
+    def is_identity(self) -> bool:
+        """The station frame is the room frame (the one-station form)."""
+        return self.position_m == (0.0, 0.0, 0.0) and self.orientation == (1.0, 0.0, 0.0, 0.0)
+
+    @classmethod
+    def read(cls, r: Reader) -> BaseStationConfig:
+        """The one-station form, ``[base_station]``: at the identity pose."""
+        rate = r.number("rotor_rate_hz", 15.0, 1.0, sync.MAX_ROTOR_RATE_HZ)
+        c = cls(rate, r.number("first_sync_s", 0.001, 0.0, 10.0),
+                r.integer("station_id", 0, 0, len(sync.STATION_SPACING_S) - 1),
+                RotorConfig.read(r.sub("azimuth_rotor")), RotorConfig.read(r.sub("elevation_rotor")))
+        r.done()
+        return c
+
+    @classmethod
+    def read_listed(cls, r: Reader, slot: int, sharing: Sharing, first: BaseStationConfig | None) -> BaseStationConfig:
+        """One ``[[base_stations]]`` entry; `first` is station 0 (None when this is it), whose rate and
+        start a locked station takes."""
+        locked = sharing is Sharing.TIME_DIVISION and first is not None
+        if locked:
+            if r.has("first_sync_s"):
+                raise r.fail("first_sync_s", r.raw("first_sync_s"), "must not be set on a locked station "
+                             "under [room] sharing = \"time-division\" (its zeros are station 0's; set "
+                             "first_sync_s on base_stations[0] only)")
+            rate = r.number("rotor_rate_hz", first.rotor_rate_hz, 1.0, sync.MAX_ROTOR_RATE_HZ)
+            if rate != first.rotor_rate_hz:
+                raise r.fail("rotor_rate_hz", rate, f"must equal base_stations[0].rotor_rate_hz = "
+                             f"{first.rotor_rate_hz:g} under [room] sharing = \"time-division\" (the stations "
+                             f"are locked to station 0); use \"free-running\" for unequal rates")
+            start = first.first_sync_s
+        else:
+            rate = r.number("rotor_rate_hz", 15.0, 1.0, sync.MAX_ROTOR_RATE_HZ)
+            start = r.number("first_sync_s", 0.001, 0.0, 10.0)
+        station_id = r.integer("station_id", slot, 0, MAX_STATIONS - 1)
+        position = r.vector("position_m", None, lo=-100.0, hi=100.0)
+        orientation = _station_orientation(r, position)
+        imperfections = ImperfectionsConfig.read(r.sub("imperfections")) if r.has("imperfections") else None
+        c = cls(rate, start, station_id, RotorConfig.read(r.sub("azimuth_rotor")),
+                RotorConfig.read(r.sub("elevation_rotor")), position, orientation, imperfections)
+        r.done()
+        return c
+
+
+def _station_orientation(r: Reader, position) -> tuple[float, float, float, float]:
+    """Exactly one of look_at_m (a room point) or orientation (a unit quaternion [w, x, y, z])."""
+    has_look, has_q = r.has("look_at_m"), r.has("orientation")
+    if has_look == has_q:
+        raise ConfigError(f"{r.path}: give exactly one of look_at_m (a room point the station's +y "
+                          f"points at) or orientation (a unit quaternion [w, x, y, z], station -> room)"
+                          + (", not both" if has_look else ""))
+    if has_look:
+        target = r.vector("look_at_m", None, lo=-100.0, hi=100.0)
+        try:
+            return matrix_to_quaternion(look_at_matrix(position, target))
+        except ValueError as exc:
+            raise r.fail("look_at_m", list(target), f"must be a point away from position_m and not "
+                         f"straight above or below it: it {exc}") from None
+    q = r.raw("orientation")
+    ok = (isinstance(q, list) and len(q) == 4
+          and all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in q))
+    norm = math.sqrt(sum(v * v for v in q)) if ok else 0.0
+    if not ok or abs(norm - 1.0) > 1e-3:
+        raise r.fail("orientation", q, "must be a unit quaternion [w, x, y, z] (4 numbers, norm 1 within 1e-3)"
+                     + (f"; its norm is {norm:g}" if ok else ""))
+    q = tuple(float(v) / norm for v in q)
+    return q if q[0] >= 0 else tuple(-v for v in q)
+
+
 @dataclass(frozen=True)
 class Sphere:
     """An opaque sphere: an occluder in the room (base frame) or part of an object's body (object frame)."""
@@ -214,7 +299,10 @@ class ObjectConfig:
 
 @dataclass(frozen=True, eq=False)
 class WorldConfig:
-    """Everything about the physical world; pure data (picklable), validated by `from_table`."""
+    """Everything about the physical world; pure data (picklable), validated by `from_table`.
+
+    `base_stations` is the truth (1..4, in slot order); `base_station` is the first of them, for the
+    callers of the one-station form. Built with only `base_station`, the world has that one station."""
 
     base_station: BaseStationConfig = BaseStationConfig()
     laser: LaserConfig = LaserConfig()
@@ -223,11 +311,24 @@ class WorldConfig:
     imperfections: ImperfectionsConfig = ImperfectionsConfig()
     occluders: tuple[Sphere, ...] = ()
     objects: tuple[ObjectConfig, ...] = field(default_factory=tuple)
+    base_stations: tuple[BaseStationConfig, ...] = ()
+    sharing: Sharing = Sharing.TIME_DIVISION
+
+    def __post_init__(self) -> None:
+        if not self.base_stations:
+            object.__setattr__(self, "base_stations", (self.base_station,))
+        else:
+            object.__setattr__(self, "base_station", self.base_stations[0])
 
     @property
     def rotor_rate_hz(self) -> float:
-        """Nominal rate of both rotors, Hz."""
+        """Nominal rate of station 0's rotors (every station's under time-division), Hz."""
         return self.base_station.rotor_rate_hz
+
+    def station_imperfections(self, slot: int) -> ImperfectionsConfig:
+        """The imperfections of the station in `slot`: its own table, else the world's."""
+        own = self.base_stations[slot].imperfections
+        return self.imperfections if own is None else own
 
     @classmethod
     def from_table(cls, table: dict) -> WorldConfig:
@@ -237,8 +338,32 @@ class WorldConfig:
     @classmethod
     def read(cls, r: Reader) -> WorldConfig:
         """Take the world's keys out of ``r`` (the rig's top level); the caller rejects what is left."""
-        return cls(BaseStationConfig.read(r.sub("base_station")), LaserConfig.read(r.sub("laser")),
-                BlinkerConfig.read(r.sub("blinker")), FrontEndConfig.read(r.sub("front_end")),
-                ImperfectionsConfig.read(r.sub("imperfections")),
-                tuple(Sphere.read(o) for o in r.items("occluders")),
-                tuple(ObjectConfig.read(o) for o in r.items("objects")))
+        room = r.sub("room")
+        sharing = Sharing(room.choice("sharing", Sharing.TIME_DIVISION.value, [s.value for s in Sharing]))
+        room.done()
+        if r.has("base_station") and r.has("base_stations"):
+            raise ConfigError("[base_station] and [[base_stations]] are both given: use [base_station] for one "
+                              "station at the origin, or [[base_stations]] (1 to 4, each with its pose) — not both")
+        stations: tuple[BaseStationConfig, ...] = ()
+        if r.has("base_stations"):
+            items = r.items("base_stations")
+            if not 1 <= len(items) <= MAX_STATIONS:
+                raise r.fail("base_stations", f"<{len(items)} tables>", f"must list 1 to {MAX_STATIONS} "
+                             f"stations (one per sync code), got {len(items)}")
+            listed: list[BaseStationConfig] = []
+            for slot, item in enumerate(items):
+                listed.append(BaseStationConfig.read_listed(item, slot, sharing, listed[0] if listed else None))
+                for other, earlier in enumerate(listed[:-1]):
+                    if earlier.station_id == listed[-1].station_id:
+                        raise item.fail("station_id", listed[-1].station_id, f"must be unique: "
+                                        f"base_stations[{other}] has it too (allowed: 0..{MAX_STATIONS - 1}, "
+                                        f"one per station)")
+            stations = tuple(listed)
+            base = stations[0]
+        else:
+            base = BaseStationConfig.read(r.sub("base_station"))
+        return cls(base, LaserConfig.read(r.sub("laser")),
+                   BlinkerConfig.read(r.sub("blinker")), FrontEndConfig.read(r.sub("front_end")),
+                   ImperfectionsConfig.read(r.sub("imperfections")),
+                   tuple(Sphere.read(o) for o in r.items("occluders")),
+                   tuple(ObjectConfig.read(o) for o in r.items("objects")), stations, sharing)

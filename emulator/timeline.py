@@ -1,4 +1,4 @@
-"""The base station's rotor timeline: when each rotor passes its zero and how it turns in between.
+"""A base station's rotor timeline: when each rotor passes its zero and how it turns in between.
 
 Rotor k's revolution n starts at its zero z_k[n] and lasts T_k[n]; in between, the rotor is at angle
 a at time  t(a) = z + T / (2 pi) * (a + e(a)),  e(a) = sum_h A_h sin(h a) + B_h (cos(h a) - 1),
@@ -6,6 +6,10 @@ h = 1..4, so e = 0 at both zeros (the index marks the true zero) and e is the ro
 (wobble for h = 1, speed jitter above). R1's period carries the speed loop's residual and the slow
 drift; R2 is phase-locked to R1 + pi with its own residual. Times are picoseconds: each chunk of
 revolutions has an integer origin and float offsets from it, so nothing loses precision over hours.
+
+Several stations: a free-running one has a `Timeline` of its own; under time division a locked one
+(`LockedTimeline`) takes station 0's zeros plus its own phase-lock residual, and every station is
+active (syncs and lasers on) only in the revolutions r of station 0 with r mod N == its slot.
 """
 from __future__ import annotations
 
@@ -16,7 +20,7 @@ import numpy as np
 
 from protocol import broadcast
 
-from .config import WorldConfig
+from .config import BaseStationConfig, ImperfectionsConfig
 
 HARMONICS = 4
 STREAM_BASE = 11
@@ -34,6 +38,15 @@ class Chunk:
     coef: tuple                 # per rotor: (K, HARMONICS, 2) angle-error coefficients (A, B), rad
     sync: tuple                 # per axis: (K,) sync emission offsets (P1's 50 % rise)
     bit: tuple                  # per axis: (K,) broadcast data bit of that sync
+    next_origin: int = 0        # the next chunk's origin (its first R1 zero, integer ps)
+    active: np.ndarray | None = None  # (K + 1,) R1 revolutions with syncs and lasers on; None: all
+
+    def lasers_on(self, t: np.ndarray) -> np.ndarray | bool:
+        """Whether the station's lasers are on at offsets t (ps): within one of its active R1 revolutions."""
+        if self.active is None:
+            return True
+        rev = np.searchsorted(self.zero[0], t, side="right") - 1
+        return self.active[np.clip(rev, 0, len(self.active) - 1)] & (rev >= 0)
 
     def time_of_angle(self, rotor: int, angle: np.ndarray) -> np.ndarray:
         """Offsets (ps) at which rotor `rotor` is at `angle` (K, ...) in each revolution of the chunk."""
@@ -66,19 +79,52 @@ def angle_error_slope(coef: np.ndarray, angle: np.ndarray) -> np.ndarray:
     return np.sum(h * (a * np.cos(ha) - b * np.sin(ha)), -1)
 
 
+def _station_bits(bs: BaseStationConfig) -> np.ndarray:
+    return np.array(broadcast.frame_bits(broadcast.encode_payload(
+        bs.station_id, bs.rotor_rate_hz, bs.azimuth_rotor.axis_offset_m, bs.elevation_rotor.axis_offset_m,
+        bs.azimuth_rotor.fan_tilt_rad, bs.elevation_rotor.fan_tilt_rad)))
+
+
+def _rotor_coefficients(imp: ImperfectionsConfig, g: np.ndarray, wobble_phase: float) -> np.ndarray:
+    """(K, HARMONICS, 2) angle-error coefficients of one rotor from its (K, 2 HARMONICS) normals."""
+    scale = np.array([imp.wobble_jitter_rad] + [imp.speed_jitter_rad * 2 / h for h in range(2, HARMONICS + 1)])
+    cf = g.reshape(len(g), HARMONICS, 2) * scale[None, :, None]
+    cf[:, 0, 0] += imp.wobble_rad * math.cos(wobble_phase)
+    cf[:, 0, 1] += imp.wobble_rad * math.sin(wobble_phase)
+    return cf
+
+
+class _Slots:
+    """Time division: which revolutions a station is active in, and which broadcast bit each carries."""
+
+    def __init__(self, bits: np.ndarray, slot: int, slots: int):
+        self.bits, self.slot, self.slots = bits, slot, slots
+
+    def bits_and_active(self, first: int, K: int):
+        """Per axis (K,) broadcast bits, and the (K + 1,) active mask (None: always on)."""
+        r = np.arange(first, first + K)
+        # The station's m-th active revolution carries bits 2m and 2m + 1: its record stays whole.
+        m = (r - self.slot) // self.slots
+        bits = (self.bits[(2 * m) % len(self.bits)], self.bits[(2 * m + 1) % len(self.bits)])
+        if self.slots == 1:
+            return bits, None
+        return bits, np.arange(first, first + K + 1) % self.slots == self.slot
+
+
 class Timeline:
     """Generates chunks of revolutions in order, deterministic for a seed; keeps the last few."""
 
-    def __init__(self, config: WorldConfig, seed: int, revs_per_chunk: int):
-        self.imp, self.bs = config.imperfections, config.base_station
+    def __init__(self, station: BaseStationConfig, imperfections: ImperfectionsConfig, seed: int,
+                 revs_per_chunk: int, stream: tuple = (), slot: int = 0, slots: int = 1):
+        """One station's own timeline; `stream` tells a second station's random draws from the first's,
+        `slot` of `slots` its turn under time division (1 slot: always on)."""
+        self.imp, self.bs = imperfections, station
         self.K = revs_per_chunk
         self.T0 = 1e12 / self.bs.rotor_rate_hz
-        self.rng = np.random.default_rng([seed, STREAM_BASE])
+        self.rng = np.random.default_rng([seed, STREAM_BASE, *stream])
         self.wobble_phase = self.rng.uniform(0, 2 * np.pi, 2)  # where each rotor's imbalance sits
-        self.bits = np.array(broadcast.frame_bits(broadcast.encode_payload(
-            self.bs.station_id, self.bs.rotor_rate_hz, self.bs.azimuth_rotor.axis_offset_m,
-            self.bs.elevation_rotor.axis_offset_m, self.bs.azimuth_rotor.fan_tilt_rad,
-            self.bs.elevation_rotor.fan_tilt_rad)))
+        self.bits = _station_bits(station)
+        self.slots = _Slots(self.bits, slot, slots)
         self._drift = self._speed = self._phase = 0.0
         self._z_int, self._z_frac = round(self.bs.first_sync_s * 1e12), 0.0
         self._raw: dict[int, dict] = {}
@@ -107,18 +153,16 @@ class Timeline:
                 carry = math.floor(self._z_frac)
                 self._z_int += carry
                 self._z_frac -= carry
-            coef = []
-            for rotor in range(2):
-                cols = g[:, 5 + rotor * 2 * HARMONICS: 5 + (rotor + 1) * 2 * HARMONICS].reshape(K, HARMONICS, 2)
-                scale = np.array([imp.wobble_jitter_rad] + [imp.speed_jitter_rad * 2 / h for h in range(2, HARMONICS + 1)])
-                cf = cols * scale[None, :, None]
-                cf[:, 0, 0] += imp.wobble_rad * math.cos(self.wobble_phase[rotor])
-                cf[:, 0, 1] += imp.wobble_rad * math.sin(self.wobble_phase[rotor])
-                coef.append(cf)
+            coef = [_rotor_coefficients(imp, g[:, 5 + rotor * 2 * HARMONICS: 5 + (rotor + 1) * 2 * HARMONICS],
+                                        self.wobble_phase[rotor]) for rotor in range(2)]
             self._raw[self._next_raw] = dict(z_int=z_int, z_frac=z_frac, period=period, phase=phase,
                                              coef=coef, jitter=g[:, 3:5] * imp.sync_jitter_s * 1e12)
             self._next_raw += 1
         return self._raw[c]
+
+    def first_period(self, c: int) -> float:
+        """The length (ps) of chunk c's first R1 revolution (drawn already once chunk c - 1 is)."""
+        return float(self._draw_raw(c)["period"][0])
 
     def chunk(self, c: int) -> Chunk:
         """Chunk c (revolutions [c K, (c + 1) K))."""
@@ -132,10 +176,60 @@ class Timeline:
         phase = np.append(raw["phase"], nxt["phase"][0])
         z2 = z1 + half + phase * self.T0 / (2 * np.pi)
         first = c * self.K
-        n_sync = np.arange(first, first + self.K)
-        bits = (self.bits[(2 * n_sync) % len(self.bits)], self.bits[(2 * n_sync + 1) % len(self.bits)])
+        bits, active = self.slots.bits_and_active(first, self.K)
         ch = Chunk(c, first, origin, (z1, z2), (period1, np.diff(z2)), tuple(raw["coef"]),
-                   (z1[:-1] + raw["jitter"][:, 0], z2[:-1] + raw["jitter"][:, 1]), bits)
+                   (z1[:-1] + raw["jitter"][:, 0], z2[:-1] + raw["jitter"][:, 1]), bits,
+                   int(nxt["z_int"][0]), active)
+        self._chunks[c] = ch
+        for old in [k for k in self._chunks if k < c - 2]:
+            del self._chunks[old]
+        for old in [k for k in self._raw if k < c - 1]:
+            del self._raw[old]
+        return ch
+
+
+class LockedTimeline:
+    """A station locked to station 0 (time division): station 0's R1 zeros (its drift and speed
+    residual) plus this station's own per-revolution phase-lock residual for each rotor, its own
+    angle-error coefficients and sync jitter; chunks share station 0's origins."""
+
+    def __init__(self, master: Timeline, station: BaseStationConfig, imperfections: ImperfectionsConfig,
+                 seed: int, slot: int, slots: int):
+        """`master` is station 0's timeline; this station is active in its revolutions r = slot mod slots."""
+        self.master, self.imp, self.bs = master, imperfections, station
+        self.K, self.T0 = master.K, master.T0
+        self.rng = np.random.default_rng([seed, STREAM_BASE, slot])
+        self.wobble_phase = self.rng.uniform(0, 2 * np.pi, 2)
+        self.bits = _station_bits(station)
+        self.slots = _Slots(self.bits, slot, slots)
+        self._raw: dict[int, dict] = {}
+        self._chunks: dict[int, Chunk] = {}
+        self._next_raw = 0
+
+    def _draw_raw(self, c: int) -> dict:
+        while self._next_raw <= c:
+            imp, K = self.imp, self.K
+            g = self.rng.standard_normal((K, 4 + 4 * HARMONICS))
+            coef = [_rotor_coefficients(imp, g[:, 4 + rotor * 2 * HARMONICS: 4 + (rotor + 1) * 2 * HARMONICS],
+                                        self.wobble_phase[rotor]) for rotor in range(2)]
+            self._raw[self._next_raw] = dict(phase=g[:, 0:2] * imp.phase_residual_rad, coef=coef,
+                                             jitter=g[:, 2:4] * imp.sync_jitter_s * 1e12)
+            self._next_raw += 1
+        return self._raw[c]
+
+    def chunk(self, c: int) -> Chunk:
+        """Chunk c (revolutions [c K, (c + 1) K)), on station 0's chunk c."""
+        if c in self._chunks:
+            return self._chunks[c]
+        m = self.master.chunk(c)
+        raw, nxt = self._draw_raw(c), self._draw_raw(c + 1)
+        phase = np.concatenate([raw["phase"], nxt["phase"][:1]]) * self.T0 / (2 * np.pi)   # (K + 1, 2) ps
+        z0 = m.zero[0]
+        z1 = z0 + phase[:, 0]
+        z2 = z0 + np.append(m.period[0], self.master.first_period(c + 1)) / 2 + phase[:, 1]  # R2 half a turn on
+        bits, active = self.slots.bits_and_active(m.first, self.K)
+        ch = Chunk(c, m.first, m.origin, (z1, z2), (np.diff(z1), np.diff(z2)), tuple(raw["coef"]),
+                   (z1[:-1] + raw["jitter"][:, 0], z2[:-1] + raw["jitter"][:, 1]), bits, m.next_origin, active)
         self._chunks[c] = ch
         for old in [k for k in self._chunks if k < c - 2]:
             del self._chunks[old]

@@ -1,10 +1,15 @@
-"""The world as a SimPy simulation: rotors, blinker and every sensor's front end, down to comparator edges.
+"""The world as a SimPy simulation: rotors, blinkers and every sensor's front end, down to comparator edges.
 
 Time is integer picoseconds (env.now). The world does not depend on anything downstream, so each
-producer (one process per rotor, one for the blinker) computes the light of a whole chunk of
-revolutions one chunk ahead, vectorised with numpy; each sensor's front-end process turns its light
-into comparator edges. `advance(until_ps)` runs the environment and hands out the edges before
-until_ps, exact and in order.
+producer (one process per rotor and one per blinker, for every base station) computes the light of a
+whole chunk of revolutions ahead, vectorised with numpy; each sensor's front-end process turns the
+light of all stations into comparator edges. `advance(until_ps)` runs the environment and hands out
+the edges before until_ps, exact and in order.
+
+Frames: trajectories, occluders, crossings' positions and `pose_at` are in the room frame; each
+station's optics work in its own frame (sensor positions and normals are taken into it). The front
+end's steps are station 0's chunks; a locked station's chunks are station 0's, a free-running
+station's are its own, and each goes into the first step whose end is past its origin.
 """
 from __future__ import annotations
 
@@ -17,15 +22,15 @@ import simpy
 from protocol import sync_code as sync
 
 from . import frontend, optics, trajectory
-from .config import WorldConfig
+from .config import BaseStationConfig, ImperfectionsConfig, Sharing, WorldConfig
 from .edges import Edge
-from .timeline import Timeline
+from .timeline import LockedTimeline, Timeline
 
 REVS_PER_CHUNK = 64
 # Pulses of a later chunk can begin at most this much before its first zero (sync rise, jitter).
 GUARD_PS = 5_000_000_000
 STREAM_LASER, STREAM_BLINKER, STREAM_FRONT_END, STREAM_TRAJECTORY = 21, 22, 23, 24
-_SOURCES = 3  # two rotors and the blinker deposit light for each chunk
+_SOURCES = 3  # per station: two rotors and the blinker deposit light for each chunk
 
 
 @dataclass(frozen=True)
@@ -37,22 +42,28 @@ class Crossing:
     sensor: int
     axis: int             # 0 azimuth (R1), 1 elevation (R2)
     angle_rad: float      # the sensor's true sweep-plane angle then: atan2(y, x) or atan2(y, z)
-    position: np.ndarray  # (3,) the sensor in the base frame, metres
+    position: np.ndarray  # (3,) the sensor in the room frame, metres
     lit: bool = True      # the fan's light reached it (in the fan, facing, not occluded, not dropped)
+    station: int = 0      # the base station's id (sync code); angle_rad is in its frame
 
 
 class _Object:
-    def __init__(self, object_id: int, oc, seed: int):
+    def __init__(self, object_id: int, oc, seed: int, n_stations: int = 1):
         self.object_id = object_id
         self.constellation = oc.constellation
         self.trajectory = trajectory.build(oc.trajectory, np.random.default_rng([seed, STREAM_TRAJECTORY, object_id]))
         self.body_centers = np.array([b.center_m for b in oc.body]).reshape(-1, 3)
         self.body_radii = np.array([b.radius_m for b in oc.body])
-        self.laser_rng = [np.random.default_rng([seed, STREAM_LASER, axis, object_id]) for axis in (0, 1)]
-        self.sync_rng = np.random.default_rng([seed, STREAM_BLINKER, object_id])
+        # Per station slot; slot 0 keeps the one-station world's streams.
+        self.laser_rng, self.sync_rng = [], []
+        for slot in range(n_stations):
+            extra = [slot] if slot else []
+            self.laser_rng.append([np.random.default_rng([seed, STREAM_LASER, axis, object_id, *extra])
+                                   for axis in (0, 1)])
+            self.sync_rng.append(np.random.default_rng([seed, STREAM_BLINKER, object_id, *extra]))
 
     def sensors_at(self, t_s: np.ndarray):
-        """Sensor positions and normals (M, S, 3) in the base frame at times t_s (M,)."""
+        """Sensor positions and normals (M, S, 3) in the room frame at times t_s (M,)."""
         rot, p = self.trajectory.pose(t_s)
         pos = np.swapaxes(rot @ self.constellation.positions.T, 1, 2) + p[:, None, :]
         nrm = np.swapaxes(rot @ self.constellation.normals.T, 1, 2)
@@ -66,6 +77,28 @@ class _Object:
         pos = (rot @ self.constellation.positions[:, :, None])[..., 0] + p
         nrm = (rot @ self.constellation.normals[:, :, None])[..., 0]
         return pos, nrm, rot, p
+
+
+class _Station:
+    """One base station: its slot, config, pose and timeline; `aligned` when its chunks are station 0's."""
+
+    def __init__(self, slot: int, config: BaseStationConfig, imperfections: ImperfectionsConfig, timeline,
+                 aligned: bool):
+        self.slot, self.config, self.imp, self.timeline, self.aligned = slot, config, imperfections, timeline, aligned
+        self.identity = config.is_identity
+        self.rotation, self.position = config.rotation, np.array(config.position_m)
+
+    def to_station(self, v: np.ndarray, direction: bool = False) -> np.ndarray:
+        """Room-frame points (or directions) (..., 3) in this station's frame: R^T (v - t)."""
+        if self.identity:  # the one-station form: not even a rounding changes
+            return v
+        return (v if direction else v - self.position) @ self.rotation
+
+    def to_room(self, v: np.ndarray) -> np.ndarray:
+        """Station-frame points (..., 3) in the room frame: R v + t."""
+        if self.identity:
+            return v
+        return v @ self.rotation.T + self.position
 
 
 class _Pending:
@@ -108,14 +141,15 @@ class _Light:
 
 
 class World:
-    """The emulated world of one base station and its tracked objects (see module docstring)."""
+    """The emulated world of 1..4 base stations and their tracked objects (see module docstring)."""
 
     def __init__(self, config: WorldConfig, seed: int):
         self.config, self.seed = config, seed
         self.env = simpy.Environment()
-        self.timeline = Timeline(config, seed, REVS_PER_CHUNK)
+        self.stations = self._build_stations(config, seed)
+        self.timeline = self.stations[0].timeline
         self.rotor_period_ps = round(1e12 / config.rotor_rate_hz)
-        self.objects = [_Object(i, oc, seed) for i, oc in enumerate(config.objects)]
+        self.objects = [_Object(i, oc, seed, len(self.stations)) for i, oc in enumerate(config.objects)]
         fe = config.front_end
         self._gain = fe.transimpedance_ohm * fe.responsivity_a_w * fe.area_m2    # V per W/m^2
         self._v_hi, self._v_lo = fe.threshold_v + fe.hysteresis_v / 2, fe.threshold_v - fe.hysteresis_v / 2
@@ -128,17 +162,46 @@ class World:
         self._light: dict[int, dict] = {}
         self._deposits: dict[int, int] = {}
         self._ready: dict[int, simpy.Event] = {}
+        self._steps: dict[int, tuple] = {}       # front-end step c: (origin, R1's end offset, next origin)
+        self._next_release = 0
+        # Stations other than 0: chunks being deposited, chunks complete (not yet in a step), and how
+        # far (the next chunk's origin) each has produced all its light.
+        self._partial: list[dict] = [{} for _ in self.stations]
+        self._complete: list[list] = [[] for _ in self.stations]
+        self._produced: list[int] = [-(2 ** 62)] * len(self.stations)
+        self._wakes: dict[tuple, int] = {}
+        # A free-running station produces each chunk this long before its origin: the front-end step
+        # that takes it (the first whose end is past that origin) may start two station-0 chunks before.
+        self._lead_ps = int((2 * REVS_PER_CHUNK + 2) * 1e12 / config.rotor_rate_hz * 1.05)
         self._edges = _Pending()
         self._crossings = _Pending()
         self._taken: list[Crossing] = []
         self._until = 0
         self._next_wake = 0   # the earliest time a producer waits for (front ends follow producers)
-        for axis in (0, 1):
-            self.env.process(self._rotor(axis))
-        self.env.process(self._blinker())
+        for st in self.stations:
+            for axis in (0, 1):
+                self.env.process(self._rotor(st, axis))
+            self.env.process(self._blinker(st))
         for obj in self.objects:
             for s in range(obj.constellation.size):
                 self.env.process(self._front_end(obj, s))
+
+    @staticmethod
+    def _build_stations(config: WorldConfig, seed: int) -> list[_Station]:
+        n = len(config.base_stations)
+        locked = config.sharing is Sharing.TIME_DIVISION
+        slots = n if locked else 1
+        stations = []
+        for slot, bs in enumerate(config.base_stations):
+            imp = config.station_imperfections(slot)
+            if slot == 0:
+                timeline = Timeline(bs, imp, seed, REVS_PER_CHUNK, slot=0, slots=slots)
+            elif locked:
+                timeline = LockedTimeline(stations[0].timeline, bs, imp, seed, slot, slots)
+            else:
+                timeline = Timeline(bs, imp, seed, REVS_PER_CHUNK, stream=(slot,))
+            stations.append(_Station(slot, bs, imp, timeline, slot == 0 or locked))
+        return stations
 
     # ----------------------------------------------------------------------------------- public
 
@@ -157,7 +220,7 @@ class World:
                         rows["rising"].tolist()))
 
     def pose_at(self, object_id: int, time_ps: int) -> tuple[np.ndarray, np.ndarray]:
-        """Ground-truth pose of an object: (R (3, 3) object->base, p (3,))."""
+        """Ground-truth pose of an object in the room frame: (R (3, 3) object->room, p (3,))."""
         rot, p = self.objects[object_id].trajectory.pose(np.array([time_ps * 1e-12]))
         return np.array(rot[0]), np.array(p[0])
 
@@ -175,26 +238,32 @@ class World:
 
     # ------------------------------------------------------------------------------- processes
 
-    def _producer_schedule(self, c: int):
-        """Chunks 0 and 1 at once; chunk c at the start of chunk c - 1, so a chunk is always ready ahead."""
-        if c >= 2:
-            start = self.timeline.chunk(c - 1).origin
-            if start > self.env.now:
-                self._next_wake = start
-                yield self.env.timeout(start - self.env.now)
+    def _producer_schedule(self, st: _Station, who: tuple, c: int):
+        """Chunks 0 and 1 at once; chunk c at the start of chunk c - 1, so a chunk is always ready ahead
+        (a free-running station's: its origin minus the lead, so it is ready for its step)."""
+        if st.aligned:
+            start = self.timeline.chunk(c - 1).origin if c >= 2 else 0
+        else:
+            start = st.timeline.chunk(c - 1).next_origin - self._lead_ps if c >= 1 else 0
+        self._wakes[who] = start
+        if start > self.env.now:
+            self._next_wake = min(self._wakes.values())
+            yield self.env.timeout(start - self.env.now)
 
-    def _rotor(self, axis: int):
+    def _rotor(self, st: _Station, axis: int):
         c = 0
         while True:
-            yield from self._producer_schedule(c)
-            self._deposit(c, self._laser_chunk(axis, self.timeline.chunk(c)))
+            yield from self._producer_schedule(st, (st.slot, axis), c)
+            ch = st.timeline.chunk(c)
+            self._deposit(st, ch, self._laser_chunk(st, axis, ch))
             c += 1
 
-    def _blinker(self):
+    def _blinker(self, st: _Station):
         c = 0
         while True:
-            yield from self._producer_schedule(c)
-            self._deposit(c, self._sync_chunk(self.timeline.chunk(c)))
+            yield from self._producer_schedule(st, (st.slot, 2), c)
+            ch = st.timeline.chunk(c)
+            self._deposit(st, ch, self._sync_chunk(st, ch))
             c += 1
 
     def _front_end(self, obj: _Object, s: int):
@@ -205,13 +274,13 @@ class World:
         c = 0
         while True:
             yield self._ready_event(c)
-            ch = self.timeline.chunk(c)
+            ch_origin, ch_end, _ = self._steps[c]
             light = self._light[c].pop(key, None)
             if not self._light[c]:
                 del self._light[c]
             if origin is not None:
-                pending = (pending[0] + (origin - ch.origin), pending[1] + (origin - ch.origin))
-            origin = ch.origin
+                pending = (pending[0] + (origin - ch_origin), pending[1] + (origin - ch_origin))
+            origin = ch_origin
             rises, falls = [pending[0]], [pending[1]]
             if light is not None:
                 for tc, sigma, amp in light.gauss:
@@ -223,11 +292,11 @@ class World:
                     r, f, seen = frontend.rect_edges(t0, width, sigma, amp, self._v_hi, self._v_lo, self._noise, z)
                     rises.append(r[seen]), falls.append(f[seen])
             rise, fall = frontend.merge(np.concatenate(rises), np.concatenate(falls))
-            horizon = ch.zero[0][-1] - GUARD_PS
+            horizon = ch_end - GUARD_PS
             final = fall < horizon
             pending = (rise[~final], fall[~final])
-            rise = np.rint(rise[final]).astype(np.int64) + ch.origin
-            fall = np.rint(fall[final]).astype(np.int64) + ch.origin
+            rise = np.rint(rise[final]).astype(np.int64) + ch_origin
+            fall = np.rint(fall[final]).astype(np.int64) + ch_origin
             started = rise >= 0  # the world starts at 0: a pulse already under way then is not seen
             n = int(started.sum())
             if n:
@@ -241,16 +310,53 @@ class World:
             self._ready[c] = self.env.event()
         return self._ready[c]
 
-    def _deposit(self, c: int, per_sensor: dict) -> None:
-        """Add one producer's light for chunk c; the last of the three releases the front ends."""
-        chunk_light = self._light.setdefault(c, {})
+    @staticmethod
+    def _add_light(chunk_light: dict, per_sensor: dict, shift: int = 0) -> None:
         for key, (gauss, rect) in per_sensor.items():
             light = chunk_light.setdefault(key, _Light())
+            if shift:
+                gauss = [(tc + shift, sigma, amp) for tc, sigma, amp in gauss]
+                rect = [(t0 + shift, width, sigma, amp) for t0, width, sigma, amp in rect]
             light.gauss += gauss
             light.rect += rect
-        self._deposits[c] = self._deposits.get(c, 0) + 1
-        if self._deposits[c] == _SOURCES:
+
+    def _deposit(self, st: _Station, ch, per_sensor: dict) -> None:
+        """Add one producer's light for chunk ch of station st; a step is released to the front ends
+        when station 0's three producers have given its chunk and every other station its light up to
+        the step's end."""
+        if st.slot == 0:
+            c = ch.index
+            self._add_light(self._light.setdefault(c, {}), per_sensor)
+            self._deposits[c] = self._deposits.get(c, 0) + 1
+            if self._deposits[c] == _SOURCES:
+                self._steps[c] = (ch.origin, ch.zero[0][-1], ch.next_origin)
+        else:
+            entry = self._partial[st.slot].setdefault(ch.index, [ch.origin, {}, 0])
+            self._add_light(entry[1], per_sensor)
+            entry[2] += 1
+            if entry[2] == _SOURCES:
+                del self._partial[st.slot][ch.index]
+                self._complete[st.slot].append((ch.origin, entry[1]))
+                self._produced[st.slot] = ch.next_origin
+        self._release()
+
+    def _release(self) -> None:
+        """Release every front-end step whose light is complete, in order."""
+        while True:
+            c = self._next_release
+            if self._deposits.get(c, 0) < _SOURCES:
+                return
+            origin, _, end = self._steps[c]
+            if any(self._produced[st.slot] < end for st in self.stations[1:]):
+                return
             del self._deposits[c]
+            chunk_light = self._light.setdefault(c, {})
+            for st in self.stations[1:]:
+                queue = self._complete[st.slot]
+                while queue and queue[0][0] < end:
+                    chunk_origin, per_sensor = queue.pop(0)
+                    self._add_light(chunk_light, {k: (v.gauss, v.rect) for k, v in per_sensor.items()},
+                                    chunk_origin - origin)
             for obj in self.objects:  # every sensor's front end takes its entry (possibly empty)
                 for s in range(obj.constellation.size):
                     chunk_light.setdefault((obj.object_id, s), None)
@@ -258,6 +364,8 @@ class World:
                 del self._light[c]
             self._ready_event(c).succeed()
             self._ready.pop(c - 2, None)  # every front end has taken chunks c - 2 and c - 1 by now
+            self._steps.pop(c - 3, None)
+            self._next_release = c + 1
 
     # ------------------------------------------------------------------------------ the physics
 
@@ -273,12 +381,13 @@ class World:
             blocked |= optics.segment_blocked(start, b, centers, obj.body_radii)
         return blocked
 
-    def _solve_crossings(self, obj: _Object, axis: int, ch, center: np.ndarray, tilt: float):
-        """Rotor angles (K, S) where the fan plane meets each moving sensor: the root of n(a) . q(t(a)) = 0."""
+    def _solve_crossings(self, obj: _Object, st: _Station, axis: int, ch, center: np.ndarray, tilt: float):
+        """Rotor angles (K, S) where the fan plane meets each moving sensor: the root of n(a) . q(t(a)) = 0
+        (q in station st's frame, relative to the rotor's axis point `center`)."""
         K, S = len(ch.period[axis]), obj.constellation.size
         t_mid = ch.zero[axis][:-1] + ch.period[axis] / 2
         pos, _, _, _ = obj.sensors_at((ch.origin + t_mid) * 1e-12)
-        angle = optics.plane_angle(pos - center, axis, tilt)                  # (K, S)
+        angle = optics.plane_angle(st.to_station(pos) - center, axis, tilt)   # (K, S)
         if obj.trajectory.is_static:  # where the plane meets a still sensor does not depend on when
             return angle, np.ones((K, S), bool)
         # Fixed-point iteration a <- angle(q(t(a))); it contracts by r = (sensor's angular speed seen
@@ -288,7 +397,7 @@ class World:
         previous = np.zeros((K, S))
         for _ in range(60):
             pos, _, _, _ = obj.sensors_at_own_times((ch.origin + ch.time_of_angle(axis, angle)) * 1e-12)
-            new = optics.plane_angle(pos - center, axis, tilt)
+            new = optics.plane_angle(st.to_station(pos) - center, axis, tilt)
             step = np.mod(new - angle + np.pi, 2 * np.pi) - np.pi
             ratio = np.divide(step, previous, out=np.zeros_like(step), where=np.abs(previous) > 1e-11)
             ratio = np.where(np.abs(ratio) < 0.5, ratio, 0.0)
@@ -302,24 +411,27 @@ class World:
         ok &= (angle >= 0) & (angle < 2 * np.pi)
         return angle, ok
 
-    def _laser_chunk(self, axis: int, ch) -> dict:
-        rotor = self.config.base_station.azimuth_rotor if axis == 0 else self.config.base_station.elevation_rotor
+    def _laser_chunk(self, st: _Station, axis: int, ch) -> dict:
+        rotor = st.config.azimuth_rotor if axis == 0 else st.config.elevation_rotor
         laser = self.config.laser
-        imp = self.config.imperfections
+        imp = st.imp
         center, tilt = np.array(rotor.axis_offset_m), rotor.fan_tilt_rad
+        center_room = st.to_room(center)
         out = {}
         for obj in self.objects:
             K, S = len(ch.period[axis]), obj.constellation.size
-            angle, ok = self._solve_crossings(obj, axis, ch, center, tilt)
+            angle, ok = self._solve_crossings(obj, st, axis, ch, center, tilt)
             t = ch.time_of_angle(axis, angle)                                   # (K, S) ps offsets
+            ok &= ch.lasers_on(t)       # time division: the laser is dark outside the station's turns
             t_s = (ch.origin + t) * 1e-12
-            pos, nrm, rot, p = obj.sensors_at_own_times(t_s)
+            pos_room, nrm, rot, p = obj.sensors_at_own_times(t_s)
+            pos, nrm = st.to_station(pos_room), st.to_station(nrm, direction=True)
             q = pos - center
             r = np.linalg.norm(q, axis=-1)
             cos_inc = -np.sum(nrm * q, -1) / r
             in_fan = optics.fan_elevation(angle, q, axis) <= laser.fan_half_angle_rad
-            u = obj.laser_rng[axis].random((4, K, S))   # drop, reflection, its delay, its gain: fixed draws
-            blocked = self._blocked(obj, pos, np.broadcast_to(center, pos.shape), rot, p)
+            u = obj.laser_rng[st.slot][axis].random((4, K, S))   # drop, reflection, its delay, its gain: fixed draws
+            blocked = self._blocked(obj, pos_room, np.broadcast_to(center_room, pos.shape), rot, p)
             lit = ok & in_fan & (cos_inc >= self._cos_fov) & ~blocked & (u[0] >= imp.drop_probability)
             # How fast the fan's plane passes the (moving) sensor: ds/dt = -cos(tilt) (u . q) da/dt + n . v.
             rate = ch.angle_rate(axis, angle)
@@ -327,7 +439,7 @@ class World:
             if not obj.trajectory.is_static:
                 h = 1e-6  # a forward difference is plenty: n . v changes the width by < 1 %
                 p_plus, _, _, _ = obj.sensors_at_own_times(t_s + h)
-                vel = (p_plus - pos) / h * 1e-12                                               # m/ps
+                vel = st.to_station(p_plus - pos_room, direction=True) / h * 1e-12             # m/ps
                 speed = speed - np.sum(optics.normal(angle, axis, tilt) * vel, -1)
             w = optics.beam_radius(r, laser.waist_radius_m, laser.waist_distance_m, laser.divergence_rad)
             sigma_light = w / (2 * np.maximum(np.abs(speed), 1e-30))                               # ps
@@ -337,7 +449,8 @@ class World:
             n_ok = int(ok.sum())
             self._crossings.add(time=ch.origin + np.rint(t[ok]).astype(np.int64), object=np.full(n_ok, obj.object_id),
                                 sensor=np.nonzero(ok)[1], axis=np.full(n_ok, axis),
-                                angle=self._true_angle(pos[ok], axis), position=pos[ok], lit=lit[ok])
+                                angle=self._true_angle(pos[ok], axis), position=pos_room[ok], lit=lit[ok],
+                                station=np.full(n_ok, st.config.station_id))
             refl = lit & (u[1] < imp.reflection_probability)
             lo, hi = imp.reflection_delay_s
             delay = (lo + (hi - lo) * u[2]) * 1e12
@@ -355,10 +468,11 @@ class World:
     def _true_angle(pos: np.ndarray, axis: int) -> np.ndarray:
         return np.arctan2(pos[..., 1], pos[..., 0]) if axis == 0 else np.arctan2(pos[..., 1], pos[..., 2])
 
-    def _sync_chunk(self, ch) -> dict:
-        bl, imp = self.config.blinker, self.config.imperfections
-        spacing = sync.STATION_SPACING_S[self.config.base_station.station_id] * 1e12
+    def _sync_chunk(self, st: _Station, ch) -> dict:
+        bl, imp = self.config.blinker, st.imp
+        spacing = sync.STATION_SPACING_S[st.config.station_id] * 1e12
         led = np.array(bl.position_m)
+        led_room = st.to_room(led)
         m_exp = -math.log(2) / math.log(math.cos(bl.half_angle_rad))   # cos^m pattern, half at half_angle
         sigma = math.hypot(bl.rise_time_s * 1e12 / frontend.RISE_10_90_PER_SIGMA, self._sigma_amp_ps)
         # Both axes' pairs of the chunk: starts and widths of P1 and P2, in time order per axis.
@@ -366,20 +480,23 @@ class World:
         for axis in (0, 1):
             t0 = ch.sync[axis]
             w2 = np.where(ch.bit[axis] == 1, sync.P2_WIDTH_S[1], sync.P2_WIDTH_S[0]) * 1e12
+            if ch.active is not None:  # time division: the blinker flashes in the station's turns only
+                t0, w2 = t0[ch.active[:-1]], w2[ch.active[:-1]]
             starts += [t0, t0 + spacing]
             widths += [np.full(len(t0), sync.P1_WIDTH_S[axis] * 1e12), w2]
         starts, widths = np.concatenate(starts), np.concatenate(widths)
         mid = starts + widths / 2
         out = {}
         for obj in self.objects:
-            pos, nrm, rot, p = obj.sensors_at((ch.origin + mid) * 1e-12)        # (M, S, 3)
+            pos_room, nrm, rot, p = obj.sensors_at((ch.origin + mid) * 1e-12)   # (M, S, 3)
+            pos, nrm = st.to_station(pos_room), st.to_station(nrm, direction=True)
             d = pos - led
             r = np.linalg.norm(d, axis=-1)
             cos_led = d[..., 1] / r
             pattern = np.where(cos_led > 0, np.maximum(cos_led, 0) ** m_exp, 0.0)
             cos_inc = -np.sum(nrm * d, -1) / r
-            blocked = self._blocked(obj, pos, np.broadcast_to(led, pos.shape), rot[:, None], p[:, None])
-            u = obj.sync_rng.random(r.shape)
+            blocked = self._blocked(obj, pos_room, np.broadcast_to(led_room, pos.shape), rot[:, None], p[:, None])
+            u = obj.sync_rng[st.slot].random(r.shape)
             lit = (cos_inc >= self._cos_fov) & ~blocked & (u >= imp.sync_drop_probability) & (pattern > 0)
             amp = self._gain * bl.radiant_intensity_w_sr * pattern / r ** 2 * np.maximum(cos_inc, 0)
             for s in range(obj.constellation.size):
@@ -392,4 +509,4 @@ class World:
         if rows is not None:
             self._taken += map(Crossing, rows["time"].tolist(), rows["object"].tolist(), rows["sensor"].tolist(),
                                rows["axis"].tolist(), rows["angle"].tolist(), list(rows["position"]),
-                               rows["lit"].tolist())
+                               rows["lit"].tolist(), rows["station"].tolist())
