@@ -31,7 +31,7 @@ class PoseRecord:
     true_quaternion: tuple[float, float, float, float]
     position_error_m: float
     orientation_error_rad: float
-    range_m: float
+    range_m: float           # from the base station whose sweep gave the pose
     ambiguous: bool
     flags: int
     latency_s: float         # first sensor crossing of the sweep → its bytes at the host
@@ -92,7 +92,10 @@ class Evaluator:
         self.records: list[PoseRecord] | None = [] if keep_records else None
         self.plot_sample = DecimatedSample()
         self.host_seconds = Quantiles()
-        self._crossings: dict[tuple[int, int], list[int]] = defaultdict(list)  # (object, axis) → sorted ps
+        # (object, station id, axis) → sorted ps: with several stations a pose is matched to the
+        # crossings of its own sweep's station only
+        self._crossings: dict[tuple[int, int, int], list[int]] = defaultdict(list)
+        self._station_position = {bs.station_id: np.array(bs.position_m) for bs in world.config.base_stations}
         self._frames: list[dict[int, object]] = [{} for _ in boards]  # per board: seq → FrameTrace
         self.latencies = Quantiles()   # per laser crossing: crossing → its Sweep's bytes at the host
         self.recent_latencies: deque[float] = deque(maxlen=200)
@@ -109,7 +112,7 @@ class Evaluator:
         """Remember the true laser crossing times, for latency; those long past are forgotten."""
         newest = None
         for c in crossings:
-            self._crossings[(c.object_id, c.axis)].append(c.time_ps)
+            self._crossings[(c.object_id, c.station, c.axis)].append(c.time_ps)
             newest = c.time_ps
         if newest is not None:
             horizon = newest - KEEP_PAST_PS
@@ -140,7 +143,8 @@ class Evaluator:
         # The sweep's sensors are crossed within a few milliseconds of each other; an eighth of a
         # revolution around the estimate's time holds them and no other sweep's.
         window = self.world.rotor_period_ps // 8
-        times = self._crossings[(output.object_id, output.axis)]
+        station = getattr(output, "station", 0)  # a host that tracks one station gives no station: 0
+        times = self._crossings[(output.object_id, station, output.axis)]
         first = bisect.bisect_left(times, t_ps - window)
         last = bisect.bisect_right(times, t_ps + window)
         # Up to the bytes reaching the host: emulated, so reproducible; the host's own (wall-clock)
@@ -162,7 +166,7 @@ class Evaluator:
             true_position=tuple(float(v) for v in p_true), true_quaternion=tuple(float(v) for v in quaternion_from_rotation(R_true)),
             position_error_m=float(np.linalg.norm(p_est - p_true)),
             orientation_error_rad=rotation_angle(R_est, R_true),
-            range_m=float(np.linalg.norm(p_true)), ambiguous=bool(est.ambiguous), flags=int(est.flags),
+            range_m=float(np.linalg.norm(p_true - self._station_position.get(station, np.zeros(3)))), ambiguous=bool(est.ambiguous), flags=int(est.flags),
             latency_s=latency, seen=tuple(output.seen), rms_residual=float(est.rms_residual),
             calibrated=bool(output.calibrated))
         if self.records is not None:

@@ -1,4 +1,4 @@
-"""Object trajectories: vectorised poses (R object->base, p) at arrays of times in seconds."""
+"""Object trajectories: vectorised poses (R object->room, p) at arrays of times in seconds."""
 from __future__ import annotations
 
 import numpy as np
@@ -182,7 +182,8 @@ class RandomTrajectory(Trajectory):
         bscale = min(c.max_tilt_rad / np.sqrt(3) / wb.sum(1).max(),
                      c.max_angular_rate_rad_s / np.sqrt(3) / (wb * 2 * np.pi * self.g).sum(1).max())
         self.b = wb * bscale
-        self.base = face_base(self.c[None])[0]
+        self.base = (face_base(self.c[None])[0] if c.orientation == "face-base"
+                     else quat_to_matrix(np.array(c.orientation)))
 
     def positions(self, t):
         return self.c + np.einsum("kh,mkh->mk", self.a, np.sin(2 * np.pi * self.f * t[:, None, None] + self.ph))

@@ -12,21 +12,27 @@ from typing import Any
 
 from protocol.config_reader import ConfigError, Reader
 
-# Orientation is "face-base" (object +z towards the base station, object x along base x as far as
-# possible) or a unit quaternion [w, x, y, z], object -> base.
+# Orientation is "face-base" (object +z towards the room origin — the one-station form's base
+# station —, object x along room x as far as possible), "up" (object +z along room +z and x along room
+# x: the identity, for an object seen by stations high in the room's corners) or a unit quaternion
+# [w, x, y, z], object -> room.
 
-Orientation = Any  # "face-base" | tuple of 4 floats
+Orientation = Any  # "face-base" | tuple of 4 floats ("up" is read as the identity quaternion)
+
+UP = (1.0, 0.0, 0.0, 0.0)
 
 
 def _orientation(r: Reader, key: str = "orientation") -> Orientation:
     value = r.raw(key, "face-base")
     if value == "face-base":
         return value
+    if value == "up":
+        return UP
     ok = (isinstance(value, list) and len(value) == 4
           and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value))
     norm = math.sqrt(sum(v * v for v in value)) if ok else 0.0
     if not ok or norm < 1e-9:
-        raise r.fail(key, value, "must be \"face-base\" or a quaternion [w, x, y, z]")
+        raise r.fail(key, value, "must be \"face-base\", \"up\" or a quaternion [w, x, y, z]")
     return tuple(v / norm for v in value)
 
 
@@ -79,7 +85,8 @@ class RandomMotion:
     extent_m: tuple[float, float, float]      # half-size of the box the object stays in
     max_speed_m_s: float
     max_angular_rate_rad_s: float
-    max_tilt_rad: float = 0.5                 # orientation wanders at most this far from facing the base
+    max_tilt_rad: float = 0.5                 # orientation wanders at most this far from `orientation`
+    orientation: Orientation = "face-base"    # the orientation it wanders about ("face-base" at the centre)
 
 
 TRAJECTORY_TYPES = ("static", "waypoints", "circle", "lissajous", "random", "csv")
@@ -105,7 +112,7 @@ def read_trajectory(r: Reader):
     elif kind == "random":
         t = RandomMotion(r.vector("center_m", None, **pos), r.vector("extent_m", None, lo=0.0, hi=50.0),
                          r.number("max_speed_m_s", 0.5, 0.0, 50.0), r.number("max_angular_rate_rad_s", 1.0, 0.0, 100.0),
-                         r.number("max_tilt_rad", 0.5, 0.0, 1.5))
+                         r.number("max_tilt_rad", 0.5, 0.0, 1.5), _orientation(r))
     elif kind == "waypoints":
         items = r.items("points")
         times, positions, orients = [], [], []
@@ -131,7 +138,8 @@ def _waypoints(times, positions, orients, loop, where) -> Waypoints:
     if any(b <= a for a, b in zip(times, times[1:])):
         raise ConfigError(f"{where}: time_s = {times!r}: must increase strictly")
     if len({o == 'face-base' for o in orients}) > 1:
-        raise ConfigError(f"{where}: orientation must be \"face-base\" at every point or a quaternion at every point")
+        raise ConfigError(f"{where}: orientation must be \"face-base\" at every point or a quaternion "
+                          f"(or \"up\") at every point")
     return Waypoints(tuple(times), tuple(positions), tuple(orients), loop)
 
 
