@@ -247,7 +247,7 @@ def _station_orientation(r: Reader, position) -> tuple[float, float, float, floa
         try:
             return matrix_to_quaternion(look_at_matrix(position, target))
         except ValueError as exc:
-            raise r.fail("look_at_m", list(target), f"must be a point away from position_m and not "
+            raise r.fail("look_at_m", r.raw("look_at_m"), f"must be a point away from position_m and not "
                          f"straight above or below it: it {exc}") from None
     q = r.raw("orientation")
     ok = (isinstance(q, list) and len(q) == 4
