@@ -249,6 +249,10 @@ class World:
         if start > self.env.now:
             self._next_wake = min(self._wakes.values())
             yield self.env.timeout(start - self.env.now)
+        elif not st.aligned:
+            # Its three producers take turns chunk by chunk (a fast station has many chunks due at
+            # once), so none runs ahead of the chunks its timeline still holds.
+            yield self.env.timeout(0)
 
     def _rotor(self, st: _Station, axis: int):
         c = 0

@@ -182,3 +182,30 @@ def test_a_station_moved_with_its_object_sees_the_same_light():
     assert len(e_moved) == len(e_home) > 4 * 4 * 20
     assert [(e.sensor, e.rising) for e in e_moved] == [(e.sensor, e.rising) for e in e_home]
     assert max(abs(a.time_ps - b.time_ps) for a, b in zip(e_moved, e_home)) <= 1
+
+
+def test_free_running_stations_of_very_different_rates_give_the_same_edges_whatever_the_steps():
+    """1, 15 and 60 Hz stations (chunks of 64 s, 4.3 s and 1.1 s): every revolution of each is there,
+    and advancing in uneven steps changes nothing."""
+    stations = [{"station_id": 0, "position_m": [0.0, -2.0, 1.0], "orientation": [1.0, 0.0, 0.0, 0.0]},
+                {"station_id": 1, "position_m": [-2.0, 0.0, 1.0], "look_at_m": [0.0, 0.0, 1.0],
+                 "rotor_rate_hz": 60.0, "first_sync_s": 0.5},
+                {"station_id": 2, "position_m": [0.5, -3.0, 1.2], "look_at_m": list(P),
+                 "rotor_rate_hz": 1.0, "first_sync_s": 3.0}]
+    cfg = _config(stations, "free-running", preset="paper", objects=[_sensor_object()])
+    until = int(20e12)
+    whole = World(cfg, 1)
+    edges = whole.advance(until)
+    stepped, again = World(cfg, 1), []
+    t, rng = 0, np.random.default_rng(0)
+    while t < until:
+        t = min(until, t + int(rng.integers(1, 3e12)))
+        again += stepped.advance(t)
+    assert edges == again
+    assert all(a.time_ps <= b.time_ps for a, b in zip(edges, edges[1:]))
+    crossings = whole.take_crossings()
+    # every revolution begun by 20 s, both rotors, 3 sensors (the drop probability aside)
+    for sid, rate, start in ((0, 15.0, 0.001), (1, 60.0, 0.5), (2, 1.0, 3.0)):
+        revs = math.ceil((20.0 - start) * rate - 0.5)   # the elevation crossing lies in the second half
+        n = sum(1 for c in crossings if c.station == sid)
+        assert abs(n - 2 * 3 * revs) <= 6, (sid, n, revs)
