@@ -6,8 +6,10 @@ import numpy as np
 import pytest
 
 from emulator import WorldConfig
+from emulator import trajectory as tr
 from emulator.config import Sharing
-from protocol.config_reader import ConfigError
+from emulator.trajectory_config import read_trajectory
+from protocol.config_reader import ConfigError, Reader
 
 from tests.helpers.world import preset_table
 
@@ -113,3 +115,20 @@ def test_bad_station_config_names_the_key_value_and_what_is_allowed(table, words
 
 def test_unequal_rates_are_fine_free_running_and_first_sync_too():
     WorldConfig.from_table(_table([_st(), _st(station_id=1, rotor_rate_hz=16.0, first_sync_s=0.2)], "free-running"))
+
+
+def test_orientation_up_keeps_object_z_along_room_z():
+    static = read_trajectory(Reader({"type": "static", "position_m": [1.0, 2.0, 1.0], "orientation": "up"}, "t"))
+    assert static.orientation == (1.0, 0.0, 0.0, 0.0)
+    rot, _ = tr.build(static, np.random.default_rng(0)).pose(np.array([0.0, 3.0]))
+    assert np.array_equal(rot, np.broadcast_to(np.eye(3), (2, 3, 3)))
+    table = {"type": "random", "center_m": [0.0, 0.0, 1.0], "extent_m": [1.0, 1.0, 0.3], "max_tilt_rad": 0.3,
+             "orientation": "up"}
+    rnd = tr.build(read_trajectory(Reader(table, "t")), np.random.default_rng(1))
+    rot, p = rnd.pose(np.linspace(0.0, 60.0, 601))
+    tilt = np.arccos(np.clip(rot[:, 2, 2], -1, 1))              # object +z against room +z
+    assert tilt.max() <= 0.3 + 1e-12 and tilt.max() > 0.05      # wanders about "up", within the bound
+    still = tr.build(read_trajectory(Reader({**table, "max_tilt_rad": 0.0}, "t")), np.random.default_rng(1))
+    assert np.allclose(still.pose(np.array([7.0]))[0][0], np.eye(3), atol=1e-15)
+    with pytest.raises(ConfigError, match="'sideways'.*\"face-base\", \"up\" or a quaternion"):
+        read_trajectory(Reader({"type": "static", "orientation": "sideways"}, "t"))
