@@ -4,13 +4,11 @@ A station sees a sensor at p facing n when, for both rotors, the point is in fro
 inside the fan (within fan_half_angle_rad of the central ray) and the laser pulse clears the
 comparator; the sync flood clears it too; and the photodiode faces the station within its
 fov_half_angle_rad. Noise, drops and occluders aside: the same light levels as the world's
-(docs/architecture.md), for a still sensor. `python -m emulator.coverage RIG.toml` prints the shares.
+(docs/architecture.md), for a still sensor. `shares` gives the figures docs/architecture.md quotes.
 """
 from __future__ import annotations
 
-import argparse
 import math
-import tomllib
 
 import numpy as np
 
@@ -59,25 +57,8 @@ def room_grid(size_m=(5.0, 5.0, 2.0), step_m: float = 0.25, floor_m: float = 0.0
     return np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
 
 
-def main(argv=None) -> int:
-    """Print the share of a room box seen by >= 1, >= 2, ... stations, for sensors facing up."""
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("rig", help="a rig or emulator preset TOML")
-    p.add_argument("--size", type=float, nargs=3, default=[5.0, 5.0, 2.0], metavar=("X", "Y", "Z"))
-    p.add_argument("--step", type=float, default=0.1)
-    args = p.parse_args(argv)
-    with open(args.rig, "rb") as f:
-        table = tomllib.load(f)
-    for key in ("seed", "board", "host"):
-        table.pop(key, None)
-    config = WorldConfig.from_table(table)
-    points = room_grid(tuple(args.size), args.step)
+def shares(config: WorldConfig, size_m=(5.0, 5.0, 2.0), step_m: float = 0.1, floor_m: float = 0.0) -> list[float]:
+    """Share of a room box (`room_grid`) of up-facing sensors seen by >= 1, >= 2, ... stations."""
+    points = room_grid(size_m, step_m, floor_m)
     seen = station_sees(config, points, np.broadcast_to([0.0, 0.0, 1.0], points.shape)).sum(1)
-    print(f"{len(points)} points, {args.size[0]:g} x {args.size[1]:g} x {args.size[2]:g} m, sensors facing up (+z)")
-    for k in range(1, len(config.base_stations) + 1):
-        print(f"  seen by >= {k} station{'s' if k > 1 else ' '}: {np.mean(seen >= k):6.1%}")
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())
+    return [float(np.mean(seen >= k)) for k in range(1, len(config.base_stations) + 1)]
