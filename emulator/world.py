@@ -35,7 +35,8 @@ _SOURCES = 3  # per station: two rotors and the blinker deposit light for each c
 
 @dataclass(frozen=True)
 class Crossing:
-    """Ground truth of one fan passing one sensor (whether or not light reached the photodiode)."""
+    """Ground truth of one fan passing one sensor (whether or not light reached the photodiode; a laser
+    switched off outside its station's turns under time division makes none)."""
 
     time_ps: int          # when the fan plane contains the sensor (the pulse centre)
     object_id: int
