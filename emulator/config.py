@@ -302,7 +302,8 @@ class WorldConfig:
     """Everything about the physical world; pure data (picklable), validated by `from_table`.
 
     `base_stations` is the truth (1..4, in slot order); `base_station` is the first of them, for the
-    callers of the one-station form. Built with only `base_station`, the world has that one station."""
+    callers of the one-station form. Built with only `base_station` (or a one-station world replaced
+    with a new one), the world has that one station."""
 
     base_station: BaseStationConfig = BaseStationConfig()
     laser: LaserConfig = LaserConfig()
@@ -315,10 +316,15 @@ class WorldConfig:
     sharing: Sharing = Sharing.TIME_DIVISION
 
     def __post_init__(self) -> None:
-        if not self.base_stations:
+        first = self.base_stations[0] if self.base_stations else None
+        if first is None or (len(self.base_stations) == 1 and self.base_station not in (first, BaseStationConfig())):
+            # the one-station form, or a one-station world given a new base_station (dataclasses.replace)
             object.__setattr__(self, "base_stations", (self.base_station,))
+        elif self.base_station not in (first, BaseStationConfig()):
+            raise ValueError(f"WorldConfig: base_station differs from base_stations[0] with "
+                             f"{len(self.base_stations)} stations; change base_stations")
         else:
-            object.__setattr__(self, "base_station", self.base_stations[0])
+            object.__setattr__(self, "base_station", first)
 
     @property
     def rotor_rate_hz(self) -> float:

@@ -1,5 +1,6 @@
 """[[base_stations]] and [room]: poses read by hand, the one-station form kept, bad input named."""
 import copy
+import dataclasses
 import math
 
 import numpy as np
@@ -132,3 +133,16 @@ def test_orientation_up_keeps_object_z_along_room_z():
     assert np.allclose(still.pose(np.array([7.0]))[0][0], np.eye(3), atol=1e-15)
     with pytest.raises(ConfigError, match="'sideways'.*\"face-base\", \"up\" or a quaternion"):
         read_trajectory(Reader({"type": "static", "orientation": "sideways"}, "t"))
+
+
+def test_base_station_and_base_stations_stay_one_truth():
+    one = WorldConfig.from_table(preset_table("paper"))
+    other = dataclasses.replace(one.base_station, station_id=2)
+    moved = dataclasses.replace(one, base_station=other)        # a one-station world, a new station
+    assert moved.base_stations == (other,) and moved.base_station == other
+    assert dataclasses.replace(one, objects=()).base_stations == one.base_stations
+    two = WorldConfig.from_table(_table([_st(), _st(station_id=1)]))
+    assert dataclasses.replace(two, objects=()).base_stations == two.base_stations
+    with pytest.raises(ValueError, match="base_stations\\[0\\] with 2 stations"):
+        dataclasses.replace(two, base_station=other)
+    assert WorldConfig(base_stations=two.base_stations).base_station == two.base_stations[0]
