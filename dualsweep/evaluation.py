@@ -38,6 +38,8 @@ class PoseRecord:
     seen: tuple[bool, ...] = ()  # per sensor: it saw the laser in that sweep
     rms_residual: float = math.nan  # the host's angle residual for this pose, rad
     calibrated: bool = False        # the host solved it with the base station's calibration
+    station: int = 0                # the base station whose sweep gave the pose
+    stations: tuple[int, ...] = (0,)  # the stations whose sweeps the estimate used
 
 
 STAGES = ("sweep_wait", "firmware", "uart", "usb_bridge")
@@ -143,7 +145,7 @@ class Evaluator:
         # The sweep's sensors are crossed within a few milliseconds of each other; an eighth of a
         # revolution around the estimate's time holds them and no other sweep's.
         window = self.world.rotor_period_ps // 8
-        station = getattr(output, "station", 0)  # a host that tracks one station gives no station: 0
+        station = output.station
         times = self._crossings[(output.object_id, station, output.axis)]
         first = bisect.bisect_left(times, t_ps - window)
         last = bisect.bisect_right(times, t_ps + window)
@@ -166,9 +168,10 @@ class Evaluator:
             true_position=tuple(float(v) for v in p_true), true_quaternion=tuple(float(v) for v in quaternion_from_rotation(R_true)),
             position_error_m=float(np.linalg.norm(p_est - p_true)),
             orientation_error_rad=rotation_angle(R_est, R_true),
-            range_m=float(np.linalg.norm(p_true - self._station_position.get(station, np.zeros(3)))), ambiguous=bool(est.ambiguous), flags=int(est.flags),
+            range_m=float(np.linalg.norm(p_true - self._station_position.get(station, np.zeros(3)))),
+            ambiguous=bool(est.ambiguous), flags=int(est.flags),
             latency_s=latency, seen=tuple(output.seen), rms_residual=float(est.rms_residual),
-            calibrated=bool(output.calibrated))
+            calibrated=bool(output.calibrated), station=station, stations=tuple(output.stations))
         if self.records is not None:
             self.records.append(record)
         self.plot_sample.add(record)

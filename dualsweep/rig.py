@@ -84,7 +84,11 @@ def rig_from_table(table: dict, source: str = "rig", seed: int | None = None) ->
         file_seed = r.integer("seed", DEFAULT_SEED, 0, 2**63 - 1)
         world = WorldConfig.read(r)
         board = BoardConfig.read(r.sub("board"))
-        host = HostConfig.read(r.sub("host")) if r.has("host") else None
+        host = None
+        if r.has("host"):
+            host_reader = r.sub("host")
+            host = HostConfig.read(host_reader)
+            host_reader.done()  # an unknown [host] key is refused, as every other table's
         r.done()  # one list of what is allowed at the top level: the world's tables, seed, board, host
     except ConfigError as exc:
         raise RigError(f"{source}: {exc}") from None

@@ -81,6 +81,14 @@ class Console:
         self._clear()
 
 
+def view_stations(pipeline) -> list:
+    """The live view's base stations: those the host pipeline has a pose for (room frame)."""
+    from host.view import scene_stations
+
+    return scene_stations([{"id": k, "position_m": v.position, "orientation": v.orientation}
+                           for k, v in sorted(pipeline.stations.items())])
+
+
 def start_view(port: int, constellations: dict, base_stations: list | None = None):
     """Serve the live view on 127.0.0.1:port for these {object id: Constellation} and base stations (the
     scene's list, host.view.scene_stations); prints its address (a port that cannot be bound is a CommandError)."""

@@ -11,7 +11,7 @@ from . import cli_errors
 STEP_PS = 100_000_000_000        # advance 0.1 emulated seconds at a time
 ASSOCIATE_PS = 1_000_000_000     # an edge within 1 ms of a crossing of its sensor belongs to that pulse
 
-CSV_HEADER = ("time_s,time_ps,object,sensor,level,crossing_time_s,axis,true_angle_rad,"
+CSV_HEADER = ("time_s,time_ps,object,sensor,level,crossing_time_s,axis,station,true_angle_rad,"
               "sensor_x_m,sensor_y_m,sensor_z_m\n")
 
 
@@ -80,7 +80,7 @@ class _CsvWriter:
         index = {k: (np.array([c.time_ps for c in v], np.int64), v) for k, v in by_sensor.items()}
         lines = []
         for e in edges:
-            truth = ",,,,,"
+            truth = ",,,,,,"
             found = index.get((e.object_id, e.sensor))
             if found is not None:
                 times, cs = found
@@ -90,7 +90,7 @@ class _CsvWriter:
                 if best is not None and abs(int(times[best]) - e.time_ps) <= ASSOCIATE_PS:
                     c = cs[best]
                     x, y, z = (float(v) for v in c.position)
-                    truth = f"{_ps_text(c.time_ps)},{c.axis},{c.angle_rad!r},{x!r},{y!r},{z!r}"
+                    truth = f"{_ps_text(c.time_ps)},{c.axis},{c.station},{c.angle_rad!r},{x!r},{y!r},{z!r}"
             lines.append(f"{_ps_text(e.time_ps)},{e.time_ps},{e.object_id},{e.sensor},{int(e.rising)},{truth}\n")
         self.out.write("".join(lines))
 

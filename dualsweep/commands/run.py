@@ -14,7 +14,7 @@ from host.outputs import OutputError, check_output, open_outputs
 from ..rig import RigError, load_rig, with_board
 from . import cli_errors
 from .cli_errors import fail
-from .console import Console, StopFlag, start_view
+from .console import Console, StopFlag, start_view, view_stations
 
 
 def register(sub) -> None:
@@ -89,7 +89,8 @@ def run_command(args: argparse.Namespace) -> int:
             poses_csv = PosesCsv(args.out)
             runner.listeners.append(poses_csv.write)
         if args.view:
-            view = start_view(args.view_port, {o.object_id: o.constellation for o in runner.world.objects})
+            view = start_view(args.view_port, {o.object_id: o.constellation for o in runner.world.objects},
+                              view_stations(runner.pipelines[0]))
             runner.listeners.append(lambda records: _publish(view, runner, records))
     except BaseException:
         runner.close()
@@ -156,7 +157,8 @@ def _write_outputs(outputs, poses, console) -> None:
 def _publish(view, runner, records) -> None:
     if records:
         view.publish([{"id": r.object_id, "time_s": r.time_s, "position": r.position, "quaternion": r.quaternion,
-                       "seen": r.seen, "truth": {"position": r.true_position, "quaternion": r.true_quaternion}}
+                       "seen": r.seen, "station": r.station, "stations": list(r.stations),
+                       "truth": {"position": r.true_position, "quaternion": r.true_quaternion}}
                       for r in records])
     view.set_stats(runner.live_stats())
 

@@ -16,11 +16,10 @@ from host.link import Chunk, LinkEvent, LinkEventKind, SerialLink
 from host.outputs import OutputError, OutputSet, PoseWriter, check_output, open_outputs
 from host.pipeline import CalibrationSource, EventLevel, HostPipeline
 from host.recording import Recorder, RecordingReader, RecordKind
-from host.view import scene_stations
 
 from .cli_errors import (CommandError, add_output_option, add_stations_option, fail, positive_int, seconds,
                          stations_file, tcp_port, with_stations)
-from .console import Console, StopFlag, start_view
+from .console import Console, StopFlag, start_view, view_stations
 
 NO_DATA_WARNING_S = 2.0
 STOP_BUDGET_S = 1.0  # after a stop, how long what already arrived may still be processed
@@ -319,8 +318,7 @@ def track_command(args) -> int:
         pipeline = HostPipeline(constellation, config)
         session = _Session(pipeline, writer, console, recorder, link)
         if args.view:
-            session.view_stations = scene_stations([{"id": k, "position_m": v.position, "orientation": v.orientation}
-                                                    for k, v in sorted(pipeline.stations.items())])
+            session.view_stations = view_stations(pipeline)
             session.view = start_view(args.view_port, {}, session.view_stations)
             session.view_constellation = constellation
         console.say(f"tracking {args.port} at {args.baud} baud with constellation {constellation.name!r} "

@@ -166,3 +166,8 @@ def test_a_stale_link_is_replaced_and_only_our_own_link_is_removed(tmp_path):
     os.symlink("/somewhere/else", link)  # someone re-pointed it meanwhile: not ours to delete
     proc.communicate(timeout=60)
     assert proc.returncode == 0 and os.readlink(link) == "/somewhere/else"
+
+
+def test_an_unknown_host_key_is_refused_by_name():
+    with pytest.raises(RigError, match=r"host: unknown key 'bogus'; allowed: .*stations"):
+        rig_from_table({"objects": [{}], "host": {"bogus": 1}}, "rig")

@@ -59,7 +59,7 @@ def test_edges_rejects_bad_input(tmp_path, capsys):
 
 def test_config_prints_a_rig_that_loads(tmp_path, capsys):
     assert main(["config", "--list"]) == 0
-    assert capsys.readouterr().out.split() == ["ideal", "paper"]
+    assert capsys.readouterr().out.split() == ["four-stations", "ideal", "paper", "two-stations"]
     assert main(["config", "--preset", "paper"]) == 0
     path = tmp_path / "rig.toml"
     path.write_text(capsys.readouterr().out)
@@ -87,3 +87,14 @@ def test_ctrl_c_leaves_complete_files(tmp_path):
     rows = list(csv.DictReader(out.open()))
     assert len(rows) == len(changes) > 100
     assert [int(r["time_ps"]) for r in rows] == [t for t, _, _ in changes]
+
+
+def test_edges_csv_names_the_station_of_each_laser_crossing(tmp_path):
+    out = tmp_path / "e.csv"
+    assert main(["edges", "--preset", "two-stations", "--duration", "0.6", "--csv", str(out)]) == 0
+    laser = [r for r in csv.DictReader(out.open()) if r["axis"] != ""]
+    # time division: station 0 sweeps in even revolutions, station 1 in odd ones (15 Hz, first at 1 ms)
+    assert {r["station"] for r in laser} == {"0", "1"}
+    for r in laser:
+        revolution = int((float(r["crossing_time_s"]) - 0.001) * 15)
+        assert int(r["station"]) == revolution % 2

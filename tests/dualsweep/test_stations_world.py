@@ -100,8 +100,9 @@ def test_a_pose_is_scored_against_its_own_stations_crossings():
     estimate = SimpleNamespace(time_s=target.time_ps / 1000 / 1e9, position=(0.0, 0.0, 1.0), rotation=np.eye(3),
                                quaternion=(1.0, 0.0, 0.0, 0.0), ambiguous=False, flags=0, rms_residual=0.0)
     output = SimpleNamespace(estimate=estimate, object_id=0, axis=0, seq=7, seen=(True, True, True),
-                             calibrated=False, station=1)
+                             calibrated=False, station=1, stations=(0, 1))
     record = evaluator.add_pose(output, arrival, 0.0, 1e9)
     assert record.latency_s == pytest.approx((arrival - min(mine)) * 1e-12)
     R_true, p_true = world.pose_at(0, target.time_ps // 1000 * 1000)
     assert record.range_m == pytest.approx(math.dist(p_true, rig.world.base_stations[1].position_m))
+    assert (record.station, record.stations) == (1, (0, 1))
