@@ -230,8 +230,9 @@ class Firmware(PulseAssembly, SyncLock, SweepWindow, Commands):
         ring = self.ring
         while self.ring_count:
             s, tick, level, lost, soft = ring[self.ring_head]
-            if self.win_open and tick >= self.win_end:
-                self._close_window(frames)  # the window ended before this edge
+            k = self._first_window()
+            if k >= 0 and tick >= self.windows[k].end:
+                self._close_window(k, frames)  # the window ended before this edge
             else:
                 self.ring_head = (self.ring_head + 1) % len(ring)
                 self.ring_count -= 1
@@ -239,8 +240,7 @@ class Firmware(PulseAssembly, SyncLock, SweepWindow, Commands):
             cost += step
         if self.window_due:
             self.window_due = False
-            if self.win_open:
-                self._close_window(frames)
+            self._window_ended(x, frames)
             cost += step
         if self.timeout_due:
             self.timeout_due = False
@@ -281,6 +281,36 @@ class Firmware(PulseAssembly, SyncLock, SweepWindow, Commands):
         """Encode ``message`` under the next seq: (frame, seq, type, end tick of its sweep window or -1)."""
         seq = self.session.seq
         return self.session.send(message), seq, message.TYPE, window_end
+
+    # the one-station view: station 0's lock (each station's is in self.stations)
+    @property
+    def locked(self) -> bool:
+        """Whether the board is locked to station 0."""
+        return self.stations[0].locked
+
+    @property
+    def misses(self) -> int:
+        """Station 0's consecutive missed syncs."""
+        return self.stations[0].misses
+
+    @property
+    def index(self) -> int:
+        """Station 0's sweep_index of its next window."""
+        return self.stations[0].index
+
+    @index.setter
+    def index(self, value: int) -> None:
+        self.stations[0].index = value
+
+    @property
+    def index_axis(self) -> int:
+        """The axis of station 0's last window (-1: none yet)."""
+        return self.stations[0].index_axis
+
+    @property
+    def period(self) -> list[int]:
+        """Station 0's measured period by axis, ticks per rotor revolution."""
+        return self.stations[0].period
 
     @property
     def tx_seq(self) -> int:

@@ -1,5 +1,5 @@
 """Pulse assembly: rise and fall captures of one sensor into pulses, and pulses into sync pairs or
-laser-pulse candidates of the open sweep window (part of the firmware, see firmware.py)."""
+laser-pulse candidates of the open sweep windows (part of the firmware, see firmware.py)."""
 from __future__ import annotations
 
 from protocol import PulseFlags
@@ -37,8 +37,9 @@ class PulseAssembly:
         self._pulse(s, rise, tick, soft, frames)
 
     def _mark(self, s: int, tick: int, flag: int) -> None:
-        if self.win_open and self.win_start <= tick < self.win_end:
-            self.slot_flags[s] |= flag
+        for w in self.windows:
+            if w.open and w.start <= tick < w.end:
+                w.slot_flags[s] |= flag
 
     def _pulse(self, s: int, rise: int, fall: int, flags: int, frames: list) -> None:
         # A pulse is held back until the next one shows it was not a sync's P1 (or its window closes),
@@ -62,13 +63,19 @@ class PulseAssembly:
             self._candidate(s, rise, -1, flags)
 
     def _candidate(self, s: int, rise: int, fall: int, flags: int) -> None:
-        """A laser pulse for the open window; several: keep the widest complete one (reflections)."""
-        if not (self.win_open and self.win_start <= rise < self.win_end):
+        """A laser pulse for every open window it lies in (several stations' windows may overlap)."""
+        for w in self.windows:
+            self._slot(w, s, rise, fall, flags)
+
+    @staticmethod
+    def _slot(w, s: int, rise: int, fall: int, flags: int) -> None:
+        """A laser pulse for window ``w``; several: keep the widest complete one (reflections)."""
+        if not (w.open and w.start <= rise < w.end):
             return
         width = fall - rise if fall >= 0 else -1  # a pulse without its fall ranks below any complete one
-        self.slot_count[s] += 1
-        self.slot_flags[s] |= flags
-        if self.slot_count[s] == 1 or width > self.slot_width[s]:
-            self.slot_rise[s] = rise
-            self.slot_fall[s] = fall
-            self.slot_width[s] = width
+        w.slot_count[s] += 1
+        w.slot_flags[s] |= flags
+        if w.slot_count[s] == 1 or width > w.slot_width[s]:
+            w.slot_rise[s] = rise
+            w.slot_fall[s] = fall
+            w.slot_width[s] = width
