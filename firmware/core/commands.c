@@ -57,7 +57,8 @@ void commands_answer(struct fw *fw, const uint8_t *raw, int n, struct core_pass 
     } else {
         if (cmd.type == MSG_SET_STREAM) {
             fw->stream = cmd.sweeps;
-            fw->held_len = 0;
+            for (unsigned k = 0; k < MAX_STATIONS; k++)
+                fw->win[k].held_len = 0;  /* every station's held azimuth frame, dropped unsent */
             fw->status_ticks = (int64_t)cmd.status_interval_ms * fw->tick_hz / 1000;
             if (fw->status_ticks) {
                 fw->status_deadline = core_now(fw) + fw->status_ticks;

@@ -57,8 +57,9 @@ unsigned core_main_pass(struct fw *fw, struct core_pass *pass)
         return 0;  /* WFI */
     while (fw->ring_pushed != fw->ring_popped) {
         const struct core_edge *e = &fw->ring[fw->ring_head];
-        if (fw->win_open && e->tick >= fw->win_end) {
-            window_close(fw, pass);  /* the window ended before this edge */
+        int k = window_first(fw);
+        if (k >= 0 && e->tick >= fw->win[k].end) {
+            window_close(fw, (unsigned)k, pass);  /* the window ended before this edge */
         } else {
             struct core_edge edge = *e;
             if (++fw->ring_head == fw->edge_cap)
@@ -70,8 +71,7 @@ unsigned core_main_pass(struct fw *fw, struct core_pass *pass)
     }
     if (fw->window_due) {
         fw->window_due = 0;
-        if (fw->win_open)
-            window_close(fw, pass);
+        window_ended(fw, pass);
         steps++;
     }
     if (fw->timeout_due) {

@@ -63,14 +63,67 @@ struct broadcast_rx {
     uint8_t  buf[BROADCAST_PAYLOAD_BYTES];
 };
 
+/* A Sweep frame with 16 sensors is 8 + 20 + 16 * 9 + 4 = 176 bytes, COBS adds 1, the delimiter 1. */
+#define CORE_SWEEP_FRAME_MAX 178u
+
+/* Base stations the board locks to at once: the sync code's station id 0..3 indexes them. */
+#define MAX_STATIONS 4u
+#define MAX_CYCLE    4u   /* time division: a station active one revolution in at most 4 */
+
+/* One base station's lock (sync_lock.py StationLock). */
+struct station_lock {
+    int64_t  ev_time;               /* its last sync, for the merge of one sync seen by several sensors */
+    int64_t  cand_time;
+    int64_t  late;                  /* when its expected sync is late (MR3 is armed for the earliest) */
+    int64_t  true_time[2];          /* last captured sync per axis */
+    int64_t  pred_time[2];          /* last sync per axis, captured or coasted */
+    int64_t  period[2];             /* ticks per rotor revolution, by axis */
+    uint32_t revs_since[2];         /* cycles since true_time (coasted syncs count) */
+    uint32_t good, misses;
+    uint32_t cycle;                 /* revolutions from one active revolution to its next; 0 = not seen yet */
+    uint32_t expect_axis;
+    uint32_t index;                 /* sweep_index of its next window */
+    int32_t  index_axis;
+    int32_t  cand_axis;
+    uint8_t  locked;
+    struct broadcast_rx receiver;   /* bits of its syncs in sequence only */
+};
+
+/* One base station's sweep window and its per-sensor slots (sweep_window.py Window). To fit four in
+ * the LPC1313's SRAM the slots are kept relative to the window's sync: a sensor's own sync capture as
+ * an int16 offset (within MERGE_US of it: at most 7,200 ticks at PCLK <= 72 MHz), a pulse's rise and fall as u32 offsets (every edge a window
+ * takes lies before its end, and MR1, a 32-bit match, ends a window within 2^32 ticks), the pulse
+ * count saturated at 2 (only 0, 1 and more are told apart) and the width recomputed: the same
+ * values and decisions as the Python firmware's int64 slots. */
+#define SYNC_RISE_NONE INT16_MIN
+#define SLOT_NO_FALL   0x80u        /* in slot_flags: the kept pulse has no fall (not a wire flag) */
+struct window {
+    int64_t  sync, start, end;
+    int64_t  held_end;
+    uint32_t period;                /* the station's period when it opened, as the Sweep sends it (u32) */
+    uint32_t index;
+    uint32_t held_len;              /* the held azimuth frame's payload bytes + 1; 0 = none */
+    uint8_t  open;
+    uint8_t  axis;
+    int16_t  sync_rise[CORE_MAX_SENSORS];
+    uint32_t slot_rise[CORE_MAX_SENSORS];
+    uint32_t slot_fall[CORE_MAX_SENSORS];
+    uint8_t  slot_count[CORE_MAX_SENSORS];
+    uint8_t  slot_flags[CORE_MAX_SENSORS];
+    /* per-revolution mode: the azimuth frame waits for the elevation one */
+    uint8_t  held[CORE_SWEEP_FRAME_MAX];  /* header and payload, finished (seq, CRC) when it is sent */
+};
+
 /* A frame of a main-loop pass: its bytes are pass->buf[offset .. offset + len). */
 struct core_frame {
     int64_t  window_end;            /* end tick of its sweep window, -1 for other types */
-    uint32_t offset;
+    uint32_t offset_type;           /* offset (low 24 bits) | protocol MessageType << 24: 16 bytes a frame */
     uint16_t len;                   /* COBS bytes and the delimiter */
     uint16_t seq;
-    uint8_t  type;                  /* protocol MessageType */
 };
+#define CORE_FRAME_OFFSET(f) ((f)->offset_type & 0xFFFFFFu)
+#define CORE_FRAME_TYPE(f)   ((f)->offset_type >> 24)
+_Static_assert(PASS_BYTES_MAX <= 0x1000000u, "a pass's frame offsets fit 24 bits");
 
 /* What one core_main_pass built, in the order sent. A frame that did not fit the pass's buffers
  * still took its seq and is counted in `lost`/`lost_bytes`: core_queue_frames counts it as a
@@ -83,9 +136,6 @@ struct core_pass {
     struct core_frame frame[PASS_FRAMES_MAX];
     uint8_t  buf[PASS_BYTES_MAX];
 };
-
-/* A Sweep frame with 16 sensors is 8 + 20 + 16 * 9 + 4 = 176 bytes, COBS adds 1, the delimiter 1. */
-#define CORE_SWEEP_FRAME_MAX 178u
 
 /* The firmware's state: firmware.py's attributes, grouped by the module that owns them. */
 struct fw {
@@ -128,37 +178,9 @@ struct fw {
     int64_t  prev_fall[CORE_MAX_SENSORS];
     uint8_t  prev_flags[CORE_MAX_SENSORS];
 
-    /* sync lock (sync_lock.py) */
-    int64_t  ev_time;
-    int32_t  locked;
-    uint32_t good, misses;
-    int64_t  cand_time;
-    int32_t  cand_axis;
-    int64_t  true_time[2];
-    uint32_t revs_since[2];
-    int64_t  pred_time[2];
-    int64_t  period[2];
-    uint32_t expect_axis;
-    uint32_t index;                 /* sweep_index of the next window */
-    int32_t  index_axis;
-    struct broadcast_rx receiver;
-
-    /* sweep window (sweep_window.py) */
-    int32_t  win_open;
-    uint32_t win_axis, win_station;
-    int64_t  win_sync, win_start, win_end;
-    uint32_t win_index;
-    int64_t  win_period;
-    int64_t  sync_rise[CORE_MAX_SENSORS];
-    int64_t  slot_rise[CORE_MAX_SENSORS];
-    int64_t  slot_fall[CORE_MAX_SENSORS];
-    int64_t  slot_width[CORE_MAX_SENSORS];
-    uint32_t slot_count[CORE_MAX_SENSORS];
-    uint8_t  slot_flags[CORE_MAX_SENSORS];
-    /* per-revolution mode: the azimuth frame waits for the elevation one */
-    uint32_t held_len;              /* its payload bytes + 1; 0 = none */
-    int64_t  held_end;
-    uint8_t  held[CORE_SWEEP_FRAME_MAX];  /* header and payload, finished (seq, CRC) when it is sent */
+    /* sync lock (sync_lock.py) and sweep windows (sweep_window.py): one of each per base station */
+    struct station_lock st[MAX_STATIONS];
+    struct window win[MAX_STATIONS];
 
     /* output */
     uint32_t stream;                /* StreamMode */

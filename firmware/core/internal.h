@@ -37,6 +37,7 @@ static inline unsigned timer_bits(unsigned t) { return t < 2 ? 32u : 16u; }
 void pulses_init(struct fw *fw);
 void pulses_edge(struct fw *fw, const struct core_edge *e, struct core_pass *pass);
 void pulses_candidate(struct fw *fw, unsigned s, int64_t rise, int64_t fall, unsigned flags);
+void pulses_slot(struct window *w, unsigned s, int64_t rise, int64_t fall, unsigned flags);
 
 /* sync_lock.c */
 void lock_init(struct fw *fw);
@@ -46,8 +47,12 @@ void lock_missed(struct fw *fw);
 
 /* sweep_window.c */
 void window_init(struct fw *fw);
-void window_open(struct fw *fw, unsigned s, unsigned axis, int64_t t);
-void window_close(struct fw *fw, struct core_pass *pass);
+void window_open(struct fw *fw, unsigned station, unsigned s, unsigned axis, int64_t t);
+void window_close(struct fw *fw, unsigned station, struct core_pass *pass);
+/* MR1 fired: close the windows that have ended. */
+void window_ended(struct fw *fw, struct core_pass *pass);
+/* The open window that ends first (lowest station on a tie), or -1. */
+int  window_first(const struct fw *fw);
 
 /* commands.c */
 void commands_status(struct fw *fw, int64_t now, struct core_pass *pass);

@@ -17,12 +17,11 @@ static uint8_t *pass_room(struct core_pass *pass, unsigned len, uint16_t seq, un
     }
     struct core_frame *f = &pass->frame[pass->count++];
     f->window_end = window_end;
-    f->offset = pass->used;
+    f->offset_type = pass->used | (uint32_t)type << 24;
     f->len = (uint16_t)len;
     f->seq = seq;
-    f->type = (uint8_t)type;
     pass->used += len;
-    return pass->buf + f->offset;
+    return pass->buf + CORE_FRAME_OFFSET(f);
 }
 
 void output_emit(struct core_pass *pass, const uint8_t *body, unsigned body_len, uint16_t seq, unsigned type,
@@ -59,7 +58,7 @@ int core_queue_frame(struct fw *fw, const struct core_pass *pass, unsigned i)
     unsigned tail = fw->tx_head + fw->tx_len;
     if (tail >= TX_RING_MAX)
         tail -= TX_RING_MAX;
-    const uint8_t *src = pass->buf + f->offset;
+    const uint8_t *src = pass->buf + CORE_FRAME_OFFSET(f);
     for (unsigned k = 0; k < f->len; k++) {
         fw->tx_buf[tail] = src[k];
         if (++tail == TX_RING_MAX)

@@ -13,26 +13,46 @@ void pulses_init(struct fw *fw)
     }
 }
 
-/* An edge that went missing inside the open window still marks its sensor's slot. */
+/* An edge that went missing inside an open window still marks its sensor's slot there. */
 static void mark(struct fw *fw, unsigned s, int64_t tick, unsigned flag)
 {
-    if (fw->win_open && fw->win_start <= tick && tick < fw->win_end)
-        fw->slot_flags[s] |= (uint8_t)flag;
+    for (unsigned k = 0; k < MAX_STATIONS; k++) {
+        struct window *w = &fw->win[k];
+        if (w->open && w->start <= tick && tick < w->end)
+            w->slot_flags[s] |= (uint8_t)flag;
+    }
 }
 
-void pulses_candidate(struct fw *fw, unsigned s, int64_t rise, int64_t fall, unsigned flags)
+void pulses_slot(struct window *w, unsigned s, int64_t rise, int64_t fall, unsigned flags)
 {
     /* several pulses in one window (reflections): keep the widest complete one */
-    if (!(fw->win_open && fw->win_start <= rise && rise < fw->win_end))
+    if (!(w->open && w->start <= rise && rise < w->end))
         return;
-    int64_t width = fall >= 0 ? fall - rise : -1;  /* a pulse without its fall ranks below any complete one */
-    fw->slot_count[s]++;
-    fw->slot_flags[s] |= (uint8_t)flags;
-    if (fw->slot_count[s] == 1 || width > fw->slot_width[s]) {
-        fw->slot_rise[s] = rise;
-        fw->slot_fall[s] = fall;
-        fw->slot_width[s] = width;
+    uint32_t rise_at = (uint32_t)(rise - w->sync);
+    /* a pulse without its fall ranks below any complete one; a complete one is shorter than its window */
+    int64_t width = fall >= 0 ? (int64_t)(uint32_t)(fall - rise) : -1;
+    int first = w->slot_count[s] == 0;
+    if (w->slot_count[s] < 2)
+        w->slot_count[s]++;  /* saturates: only none, one and several are told apart */
+    w->slot_flags[s] |= (uint8_t)flags;
+    int64_t kept = (w->slot_flags[s] & SLOT_NO_FALL) ? -1 : (int64_t)(uint32_t)(w->slot_fall[s] - w->slot_rise[s]);
+    if (first || width > kept) {
+        w->slot_rise[s] = rise_at;
+        if (fall >= 0) {
+            w->slot_fall[s] = (uint32_t)(fall - w->sync);
+            w->slot_flags[s] &= (uint8_t)~SLOT_NO_FALL;
+        } else {
+            w->slot_fall[s] = 0;
+            w->slot_flags[s] |= (uint8_t)SLOT_NO_FALL;
+        }
     }
+}
+
+/* A laser pulse for every open window it lies in (several stations' windows may overlap). */
+void pulses_candidate(struct fw *fw, unsigned s, int64_t rise, int64_t fall, unsigned flags)
+{
+    for (unsigned k = 0; k < MAX_STATIONS; k++)
+        pulses_slot(&fw->win[k], s, rise, fall, flags);
 }
 
 /* A pulse is held back until the next one shows it was not a sync's P1 (or its window closes), so a

@@ -36,8 +36,12 @@ CFLAGS = ["-std=c11", "-O2", "-fPIC", "-shared", "-Wall", "-Wextra", "-Werror"]
 CORE_FLAGS = ["-ffreestanding"]  # the core must build without libc, as on the chip
 MR0, CR0 = 0x01, 0x10
 U32 = 0xFFFFFFFF
+MAX_STATIONS = 4
+_STATION_STATE = ("locked", "misses", "index", "period", "cycle")
+# the board's (station 0's lock under the old one-station names), then each station's
 _STATE = ("edges", "overwritten", "syncs_ok", "syncs_rejected", "uart_overruns", "master_high", "locked",
-          "misses", "index", "stream", "seq", "ring_count", "cmd_queued", "tx_len", "tx_running", "period0")
+          "misses", "index", "stream", "seq", "ring_count", "cmd_queued", "tx_len", "tx_running", "period0",
+          *(f"{name}{k}" for k in range(MAX_STATIONS) for name in _STATION_STATE))
 
 
 def compiler() -> str | None:
@@ -90,8 +94,13 @@ def build(limits: tuple[tuple[str, int], ...] = tuple(LIMITS.items())) -> Path:
 class CoreFrame(ctypes.Structure):
     """struct core_frame (core.h)."""
 
-    _fields_ = [("window_end", ctypes.c_int64), ("offset", ctypes.c_uint32), ("len", ctypes.c_uint16),
-                ("seq", ctypes.c_uint16), ("type", ctypes.c_uint8)]
+    _fields_ = [("window_end", ctypes.c_int64), ("offset_type", ctypes.c_uint32), ("len", ctypes.c_uint16),
+                ("seq", ctypes.c_uint16)]
+
+    @property
+    def type(self) -> int:
+        """The frame's protocol MessageType (the top byte of offset_type)."""
+        return self.offset_type >> 24
 
 
 _SET_MATCH = ctypes.CFUNCTYPE(None, ctypes.c_uint, ctypes.c_uint32)
@@ -232,7 +241,7 @@ class NativeFirmware:
 
     def state(self) -> dict[str, int]:
         """Counters and lock state, named as the Python firmware's attributes (tests compare them)."""
-        out = (ctypes.c_int64 * 16)()
+        out = (ctypes.c_int64 * len(_STATE))()
         self.lib.shim_state(self.sh, out)
         return dict(zip(_STATE, out))
 
@@ -244,7 +253,9 @@ def python_state(fw) -> dict[str, int]:
             "master_high": fw.master_high & U32, "locked": int(fw.locked), "misses": fw.misses, "index": fw.index,
             "stream": int(fw.stream), "seq": fw.session.seq, "ring_count": fw.ring_count,
             "cmd_queued": len(fw.cmd_queue), "tx_len": len(fw.tx_buf), "tx_running": int(fw.tx_running),
-            "period0": fw.period[0]}
+            "period0": fw.period[0],
+            **{f"{name}{k}": value for k, st in enumerate(fw.stations)
+               for name, value in zip(_STATION_STATE, (int(st.locked), st.misses, st.index, st.period[0], st.cycle))}}
 
 
 def native_board(config, *, sensor_count: int, device_id: int, seed: int, nominal_rotor_hz: float,

@@ -61,20 +61,32 @@ void shim_queue_frames(struct shim *sh) { current = sh; core_queue_frames(&sh->f
 int shim_queue_frame(struct shim *sh, unsigned i) { current = sh; return core_queue_frame(&sh->fw, &sh->pass, i); }
 void shim_queue_done(struct shim *sh) { current = sh; core_queue_done(&sh->fw, &sh->pass); }
 
-/* The state the tests compare with the Python firmware's attributes. */
-void shim_state(const struct shim *sh, int64_t out[16])
+/* The state the tests compare with the Python firmware's attributes: the board's, then each station's
+ * (locked, misses, sweep index, azimuth period, cycle). The first 16 name station 0's as the board's. */
+#define SHIM_STATE_WORDS (16u + 5u * MAX_STATIONS)
+void shim_state(const struct shim *sh, int64_t out[SHIM_STATE_WORDS])
 {
     const struct fw *fw = &sh->fw;
+    const struct station_lock *st0 = &fw->st[0];
     int64_t v[16] = {fw->edges, fw->overwritten, fw->syncs_ok, fw->syncs_rejected, fw->uart_overruns,
-                     fw->master_high, fw->locked, fw->misses, fw->index, fw->stream, fw->seq,
+                     fw->master_high, st0->locked, st0->misses, st0->index, fw->stream, fw->seq,
                      (int64_t)(fw->ring_pushed - fw->ring_popped), (int64_t)(fw->cmd_pushed - fw->cmd_popped),
-                     fw->tx_len, fw->tx_running, fw->period[0]};
+                     fw->tx_len, fw->tx_running, st0->period[0]};
     for (unsigned i = 0; i < 16; i++)
         out[i] = v[i];
+    for (unsigned k = 0; k < MAX_STATIONS; k++) {
+        const struct station_lock *st = &fw->st[k];
+        int64_t *o = out + 16 + 5 * k;
+        o[0] = st->locked;
+        o[1] = st->misses;
+        o[2] = st->index;
+        o[3] = st->period[0];
+        o[4] = st->cycle;
+    }
 }
 
-/* The sweep index of the next window, for the tests of its u32 wrap (sync_lock.c's index). */
-void shim_set_index(struct shim *sh, uint32_t index) { sh->fw.index = index; }
+/* The sweep index of station 0's next window, for the tests of its u32 wrap (sync_lock.c's index). */
+void shim_set_index(struct shim *sh, uint32_t index) { sh->fw.st[0].index = index; }
 
 /* A complete wire frame for one payload: frame_finish, then COBS and the delimiter. */
 unsigned shim_frame(uint8_t *out, unsigned type, unsigned seq, unsigned device, const uint8_t *payload, unsigned len)
