@@ -59,8 +59,9 @@ def to_edges(items, object_id: int = 0) -> list[Edge]:
 
 
 def run(b: Board, items, until_cycle: int, step_cycles: int = 720_000) -> list[tuple[int, bytes]]:
-    """Feed the edges in advance() steps of ``step_cycles`` up to ``until_cycle``; all USB packets."""
-    edges = to_edges(items)
+    """Feed the edges (those from where the board is on) in advance() steps of ``step_cycles`` up to
+    ``until_cycle``; all USB packets."""
+    edges = [e for e in to_edges(items) if e.time_ps >= b.now_ps]
     out, i, now = [], 0, b.now_ps
     target = ps(until_cycle)
     while now < target:
@@ -102,3 +103,55 @@ def revolution_edges(revs, sensors=range(4), skip=(), extra=(), lit=None):
         for s in (sensors if lit is None else lit):
             items += pulse(start + LASER[s] + 7 * (k % 2), WIDTH, [s])
     return items + list(extra)
+
+
+# Several base stations. A station's laser pulses come STATION_SHIFT cycles later per station id, so
+# a pulse in a Sweep tells whose laser it was.
+STATION_SHIFT = 11
+
+
+def station_pulses(start: int, axis: int, station: int, sensors, width: int = WIDTH) -> list:
+    """One sweep's laser pulse on each of ``sensors`` after a sync of ``station`` at cycle ``start``."""
+    items = []
+    for s in sensors:
+        items += pulse(start + LASER[s] + 7 * axis + STATION_SHIFT * station, width, [s])
+    return items
+
+
+def tdm_edges(revs: int, stations=(0, 1), sensors=range(4), stop=None, bits=None, skip=()) -> list:
+    """Time division: the k-th of ``stations`` has revolutions r = k mod N (r = 0 .. revs - 1 from T0): its
+    azimuth sync at T0 + r PERIOD, its elevation sync HALF later, each followed by its laser pulses.
+    ``stop``: {station: r} goes dark from revolution r on; ``bits``: {station: data bits, one per sync};
+    ``skip``: (r, axis) syncs that are not seen."""
+    n = len(stations)
+    items, sent = [], {st: 0 for st in stations}
+    for r in range(revs):
+        st = stations[r % n]
+        if stop and r >= stop.get(st, revs):
+            continue
+        for axis in (0, 1):
+            start = T0 + r * PERIOD_15HZ + axis * HALF
+            stream = (bits or {}).get(st, ())
+            bit = stream[sent[st]] if sent[st] < len(stream) else 0
+            sent[st] += 1
+            if (r, axis) not in skip:
+                items += sync_pair(start, axis, sensors, bit=bit, station=st)
+            items += station_pulses(start, axis, st, sensors)
+    return items
+
+
+def free_running_edges(revs: int, periods: dict, phases: dict, sensors=range(4)) -> list:
+    """Free-running stations: station k's azimuth syncs at T0 + phases[k] + r periods[k], its elevation
+    syncs half its period later, all of them always on, each followed by its laser pulses."""
+    items = []
+    for st, period in periods.items():
+        for r in range(revs):
+            for axis in (0, 1):
+                start = T0 + phases[st] + r * period + axis * (period // 2)
+                items += sync_pair(start, axis, sensors, station=st) + station_pulses(start, axis, st, sensors)
+    return items
+
+
+def tick(cycle: int) -> int:
+    """The CT32B0 tick (quiet config) of an edge at ``cycle``: latched 3 cycles later, the timer started at BOOT."""
+    return cycle + 3 - BOOT
