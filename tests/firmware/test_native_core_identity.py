@@ -2,10 +2,12 @@
 firmware_model's Firmware, on the same world edges and host commands, give byte-identical streams
 (arrival ps and bytes), the same frame trace, handler cycles and counters, over more than 10^6 edges.
 
-Each run drives three objects (the preset's, twelve sensors of which eight are on GPIO, and six)
+Each world run drives three objects (the preset's, twelve sensors of which eight are on GPIO, and six)
 through the emulator's World, and writes a schedule of commands into each board: GetInfo, Ping,
 SetStream per revolution / off / per sweep with several Status intervals, ResetCounters, the
-conformance suite's malformed commands, damaged, merged, oversize and flooding frames.
+conformance suite's malformed commands, damaged, merged, oversize and flooding frames. The station
+runs feed one object's synthetic edges of two and four base stations, time-division and free-running,
+with the same schedule of commands.
 """
 from __future__ import annotations
 
@@ -23,6 +25,7 @@ from firmware_model import Board
 from protocol import GetInfo, Ping, ResetCounters, SetStream, StreamMode
 from protocol.conformance.exchange import plan
 from tests.helpers.native_core import compiler, native_board, python_state
+from tests.helpers.stations_edges import station_edges
 
 pytestmark = pytest.mark.skipif(compiler() is None, reason="no host C compiler (gcc, cc or $CC) for firmware/core")
 
@@ -161,3 +164,67 @@ def first_difference(want: list, got: list) -> str:
         if a != b:
             return f"packet {k}: python {a!r}, native {b!r}"
     return f"python sent {len(want)} packets, native {len(got)}"
+
+
+@dataclasses.dataclass(frozen=True)
+class StationsRun:
+    name: str
+    sharing: str
+    stations: tuple[int, ...]      # in slot order
+    rates_hz: tuple[float, ...] | None
+    seed: int
+    board: dict = dataclasses.field(default_factory=dict)
+
+
+# Several base stations, from tests/helpers/stations_edges.py (30 s each; the last listed station goes dark
+# from 9 s to 13 s and comes back): time division with two and four stations, free-running with two and
+# four stations at slightly different rates (overlapping windows, every sweep MULTIPLE).
+STATION_RUNS = [
+    StationsRun("two-stations-time-division", "time-division", (0, 1), None, 21),
+    StationsRun("four-stations-time-division-per-revolution", "time-division", (2, 0, 3, 1), None, 22,
+                {"stream": "per_revolution", "status_interval_ms": 100}),
+    StationsRun("two-stations-free-running", "free-running", (1, 0), (15.0, 15.011), 23),
+    StationsRun("four-stations-free-running-slow-main-loop", "free-running", (0, 1, 2, 3), (15.0, 15.004, 14.993, 15.009),
+                24, {"main_edge_cycles": 2500, "edge_buffer_entries": 16, "unlock_misses": 2}),
+]
+STATIONS_S = 30
+SENSORS = 6  # four on the timer captures, two on GPIO
+
+
+@pytest.mark.parametrize("run", STATION_RUNS, ids=lambda r: r.name)
+def test_native_core_streams_are_the_python_firmwares_with_several_stations(run):
+    config = dataclasses.replace(load_rig(preset="paper", seed=run.seed).board, **run.board)
+    edges = station_edges(sharing=run.sharing, stations=run.stations, duration_s=STATIONS_S, sensors=SENSORS,
+                          seed=run.seed, rates_hz=run.rates_hz, dark=((run.stations[-1], 9.0, 13.0),))
+    kw = dict(sensor_count=SENSORS, device_id=7, seed=run.seed, nominal_rotor_hz=15.0, trace=True)
+    python, native = Board(config, **kw), native_board(config, **kw)
+    pending = command_schedule(STATIONS_S, 1)
+    decoder = protocol.Decoder()
+    messages, i = [], 0
+    for until in range(STEP_PS, STATIONS_S * 10**12 + 1, STEP_PS):
+        while pending and pending[0][0] < until:
+            t, _, data = pending.pop(0)
+            python.write(t, data)
+            native.write(t, data)
+        chunk = []
+        while i < len(edges) and edges[i].time_ps < until:
+            chunk.append(edges[i])
+            i += 1
+        want, got = python.advance(until, chunk), native.advance(until, chunk)
+        assert got == want, f"the streams part before {until} ps: {first_difference(want, got)}"
+        assert native.take_frame_trace() == python.take_frame_trace(), f"the frame traces part before {until} ps"
+        for _, data in want:
+            messages += decoder.feed(data)
+    assert native.handler_cycles == python.handler_cycles
+    assert native.firmware.state() == python_state(python.firmware)
+    # the comparison is of real multi-station output: every station's Sweeps came, each station locked
+    # with the cycle time division gives it
+    sweeps = [m for m in messages if isinstance(m, protocol.Sweep)]
+    assert {m.base_station for m in sweeps} == set(run.stations)
+    cycle = len(run.stations) if run.sharing == "time-division" else 1
+    state = python_state(python.firmware)
+    assert [state[f"cycle{k}"] for k in run.stations] == [cycle] * len(run.stations)
+    if run.sharing == "free-running":
+        assert sum(any(p.flags & protocol.PulseFlags.MULTIPLE for p in m.pulses) for m in sweeps) > len(sweeps) // 2
+    print(f"{run.name}: {len(edges)} edges, {len(sweeps)} sweeps "
+          f"{ {k: sum(m.base_station == k for m in sweeps) for k in run.stations} }")
