@@ -5,9 +5,11 @@
 
 void core_init(struct fw *fw, const struct fw_params *p)
 {
-    /* every field has its value below; byte by byte because the core has no memset */
-    for (unsigned i = 0; i < sizeof *fw; i++)
-        ((volatile uint8_t *)fw)[i] = 0;
+    /* every field has its value below; word by word (the struct is 8-aligned, a whole number of words)
+     * because the core has no memset, and so four stations' state does not lengthen the boot */
+    _Static_assert(sizeof(struct fw) % 4 == 0, "struct fw is a whole number of words");
+    for (unsigned i = 0; i < sizeof *fw / 4; i++)
+        ((volatile uint32_t *)fw)[i] = 0;
     fw->n = p->sensor_count;
     fw->device = p->device_id;
     fw->pr1 = p->prescaler + 1;
