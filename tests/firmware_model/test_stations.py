@@ -13,9 +13,10 @@ from __future__ import annotations
 import pytest
 
 from firmware_model import Board
+from firmware_model.sync_spec import build_sync_spec
 from protocol import BaseStationInfo, PulseFlags, Sweep, broadcast
 from tests.helpers.firmware import (HALF, LASER, PERIOD_15HZ as PERIOD, STATION_SHIFT, T0, WIDTH, free_running_edges,
-                                    messages, ps, pulse, quiet_config, revolution_edges, run, station_pulses,
+                                    messages, ps, quiet_config, revolution_edges, run, station_pulses,
                                     sync_pair, tdm_edges, tick)
 from tests.helpers.native_core import compiler, native_board
 
@@ -46,24 +47,27 @@ def sweeps_with_close(b: Board, packets) -> list[tuple[Sweep, int]]:
 
 
 def check_time_division(kind: str, order: tuple[int, ...], revs: int) -> None:
+    """The rotors turn 0.1 % slower than the board's nominal 15 Hz, so a window end from the station's
+    own measured period (the rule) and one from the nominal half period (the fallback) are 2,400 apart."""
     n = len(order)
+    period = PERIOD + 4_800
     b = make_board(kind)
-    got = sweeps_with_close(b, run(b, tdm_edges(revs, order), T0 + (revs + 1) * PERIOD))
+    got = sweeps_with_close(b, run(b, tdm_edges(revs, order, period=period), T0 + (revs + 1) * period))
     for slot, station in enumerate(order):
         mine = [(m, c) for m, c in got if m.base_station == station]
         # it locks at its third sync: azimuth of its first revolution, elevation, azimuth n revolutions later
         revolutions = range(slot + n, revs, n)
-        assert [(m.sync_tick, m.axis) for m, _ in mine] == [(tick(T0 + r * PERIOD + a * HALF), a)
+        assert [(m.sync_tick, m.axis) for m, _ in mine] == [(tick(T0 + r * period + a * (period // 2)), a)
                                                             for r in revolutions for a in (0, 1)]
         assert [m.sweep_index for m, _ in mine] == list(range(2 * len(revolutions)))
         for m, closed in mine:
-            assert m.period_ticks == PERIOD  # ticks per rotor revolution, not per cycle of n
+            assert m.period_ticks == period  # ticks per rotor revolution, not per cycle of n
             assert all(p.flags == PulseFlags.SEEN and p.rise == LASER[s] + 7 * m.axis + STATION_SHIFT * station
                        and p.fall == p.rise + WIDTH for s, p in enumerate(m.pulses))
-            # azimuth: at its elevation sync; elevation: one period after its azimuth sync (the next slot's)
+            # azimuth: at its elevation sync (n periods after its last); elevation: one period after its
+            # azimuth sync (the next slot's azimuth sync): both half a period after the window's own sync
             start = m.sync_tick + BOOT - 3
-            end = start + HALF if m.axis == 0 else start + HALF
-            assert closed == ps(end + 3 - TOL)
+            assert closed == ps(start + period // 2 + 3 - TOL)
         assert stations_of(b)[station][:2] == (True, n)
     assert {m.base_station for m, _ in got} == set(order)
 
@@ -119,8 +123,7 @@ def test_a_station_that_goes_dark_unlocks_and_the_other_keeps_its_lock(kind):
     revolution 5, misses it at its timeout (revolution 7's azimuth + 2 x 14,400 + the longest sync
     pair), coasts, misses revolution 7's elevation and revolution 9's azimuth: the third miss unlocks it."""
     b = make_board(kind)
-    span = b.firmware.spec.span if hasattr(b.firmware, "spec") else Board(quiet_config(), sensor_count=4, device_id=0,
-                                                                           seed=1, nominal_rotor_hz=15.0).firmware.spec.span
+    span = build_sync_spec(72_000_000).span  # the longest sync pair the decoder waits for, in ticks
     items = tdm_edges(16, (0, 1), stop={1: 7})
     third_miss = T0 + 9 * PERIOD + 3 + 2 * TOL + span  # the cycle MR3 matches (TC = cycle - BOOT)
     packets = run(b, items, third_miss - 2_000)
@@ -156,9 +159,8 @@ def test_another_stations_sync_at_the_expected_time_is_not_taken_for_it(kind):
                                                          (8, 0)]
     assert all(p.rise == LASER[s] + 7 * m.axis for m in sweeps for s, p in enumerate(m.pulses))
     assert stations_of(b)[0] == (True, 1, 0) and stations_of(b)[1] == (False, 0, 0)
-    state = b.firmware.state() if hasattr(b.firmware, "state") else None
-    rejected = state["syncs_rejected"] if state else b.firmware.syncs_rejected
-    assert rejected == 0
+    fw = b.firmware
+    assert (fw.state()["syncs_rejected"] if kind == "native" else fw.syncs_rejected) == 0
 
 
 @pytest.mark.parametrize("kind", KINDS)

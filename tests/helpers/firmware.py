@@ -118,9 +118,10 @@ def station_pulses(start: int, axis: int, station: int, sensors, width: int = WI
     return items
 
 
-def tdm_edges(revs: int, stations=(0, 1), sensors=range(4), stop=None, bits=None, skip=()) -> list:
+def tdm_edges(revs: int, stations=(0, 1), sensors=range(4), stop=None, bits=None, skip=(),
+              period: int = PERIOD_15HZ) -> list:
     """Time division: the k-th of ``stations`` has revolutions r = k mod N (r = 0 .. revs - 1 from T0): its
-    azimuth sync at T0 + r PERIOD, its elevation sync HALF later, each followed by its laser pulses.
+    azimuth sync at T0 + r period, its elevation sync period // 2 later, each followed by its laser pulses.
     ``stop``: {station: r} goes dark from revolution r on; ``bits``: {station: data bits, one per sync};
     ``skip``: (r, axis) syncs that are not seen."""
     n = len(stations)
@@ -130,7 +131,7 @@ def tdm_edges(revs: int, stations=(0, 1), sensors=range(4), stop=None, bits=None
         if stop and r >= stop.get(st, revs):
             continue
         for axis in (0, 1):
-            start = T0 + r * PERIOD_15HZ + axis * HALF
+            start = T0 + r * period + axis * (period // 2)
             stream = (bits or {}).get(st, ())
             bit = stream[sent[st]] if sent[st] < len(stream) else 0
             sent[st] += 1
