@@ -5,9 +5,11 @@
 
 void core_init(struct fw *fw, const struct fw_params *p)
 {
-    /* every field has its value below; byte by byte because the core has no memset */
-    for (unsigned i = 0; i < sizeof *fw; i++)
-        ((volatile uint8_t *)fw)[i] = 0;
+    /* every field has its value below; word by word (the struct is 8-aligned, a whole number of words)
+     * because the core has no memset, and so four stations' state does not lengthen the boot */
+    _Static_assert(sizeof(struct fw) % 4 == 0, "struct fw is a whole number of words");
+    for (unsigned i = 0; i < sizeof *fw / 4; i++)
+        ((volatile uint32_t *)fw)[i] = 0;
     fw->n = p->sensor_count;
     fw->device = p->device_id;
     fw->pr1 = p->prescaler + 1;
@@ -57,8 +59,9 @@ unsigned core_main_pass(struct fw *fw, struct core_pass *pass)
         return 0;  /* WFI */
     while (fw->ring_pushed != fw->ring_popped) {
         const struct core_edge *e = &fw->ring[fw->ring_head];
-        if (fw->win_open && e->tick >= fw->win_end) {
-            window_close(fw, pass);  /* the window ended before this edge */
+        int k = window_first(fw);
+        if (k >= 0 && e->tick >= fw->win[k].end) {
+            window_close(fw, (unsigned)k, pass);  /* the window ended before this edge */
         } else {
             struct core_edge edge = *e;
             if (++fw->ring_head == fw->edge_cap)
@@ -70,8 +73,7 @@ unsigned core_main_pass(struct fw *fw, struct core_pass *pass)
     }
     if (fw->window_due) {
         fw->window_due = 0;
-        if (fw->win_open)
-            window_close(fw, pass);
+        window_ended(fw, pass);
         steps++;
     }
     if (fw->timeout_due) {
