@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import sys
@@ -13,7 +14,7 @@ from host.outputs import OutputError, check_output, open_outputs
 from ..rig import RigError, load_rig, with_board
 from . import cli_errors
 from .cli_errors import fail
-from .console import Console, StopFlag, start_view
+from .console import Console, StopFlag, start_view, view_stations
 
 
 def register(sub) -> None:
@@ -37,6 +38,7 @@ def register(sub) -> None:
     p.add_argument("--json", action="store_true", help="print only the summary, as one JSON object")
     p.add_argument("--out", type=Path, metavar="DIR", help="write poses.csv, summary.json and PNG plots here")
     cli_errors.add_output_option(p)
+    cli_errors.add_stations_option(p)
     p.add_argument("--view", action="store_true", help="serve the live 3D view on 127.0.0.1")
     p.add_argument("--view-port", type=cli_errors.tcp_port, default=8765, metavar="N",
                    help="port of the live view (default 8765)")
@@ -54,7 +56,9 @@ def run_command(args: argparse.Namespace) -> int:
             rig = with_object_count(rig, args.objects)
         if args.firmware is not None:
             rig = with_board(rig, firmware=args.firmware)
-    except RigError as exc:
+        if args.stations is not None:
+            rig = dataclasses.replace(rig, host=cli_errors.with_stations(rig.host, cli_errors.stations_file(args.stations)))
+    except (RigError, cli_errors.CommandError) as exc:
         return fail("run", str(exc))
     try:
         for url in args.output:  # every URL checked before anything is made, the --out directory too
@@ -85,7 +89,8 @@ def run_command(args: argparse.Namespace) -> int:
             poses_csv = PosesCsv(args.out)
             runner.listeners.append(poses_csv.write)
         if args.view:
-            view = start_view(args.view_port, {o.object_id: o.constellation for o in runner.world.objects})
+            view = start_view(args.view_port, {o.object_id: o.constellation for o in runner.world.objects},
+                              view_stations(runner.pipelines[0]))
             runner.listeners.append(lambda records: _publish(view, runner, records))
     except BaseException:
         runner.close()
@@ -152,7 +157,8 @@ def _write_outputs(outputs, poses, console) -> None:
 def _publish(view, runner, records) -> None:
     if records:
         view.publish([{"id": r.object_id, "time_s": r.time_s, "position": r.position, "quaternion": r.quaternion,
-                       "seen": r.seen, "truth": {"position": r.true_position, "quaternion": r.true_quaternion}}
+                       "seen": r.seen, "station": r.station, "stations": list(r.stations),
+                       "truth": {"position": r.true_position, "quaternion": r.true_quaternion}}
                       for r in records])
     view.set_stats(runner.live_stats())
 

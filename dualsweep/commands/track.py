@@ -17,8 +17,9 @@ from host.outputs import OutputError, OutputSet, PoseWriter, check_output, open_
 from host.pipeline import CalibrationSource, EventLevel, HostPipeline
 from host.recording import Recorder, RecordingReader, RecordKind
 
-from .cli_errors import CommandError, add_output_option, fail, positive_int, seconds, tcp_port
-from .console import Console, StopFlag, start_view
+from .cli_errors import (CommandError, add_output_option, add_stations_option, fail, positive_int, seconds,
+                         stations_file, tcp_port, with_stations)
+from .console import Console, StopFlag, start_view, view_stations
 
 NO_DATA_WARNING_S = 2.0
 STOP_BUDGET_S = 1.0  # after a stop, how long what already arrived may still be processed
@@ -63,6 +64,7 @@ def _common(parser: argparse.ArgumentParser, replaying: bool = False) -> None:
     parser.add_argument("--out", metavar="JSONL", help="write poses as JSON lines")
     parser.add_argument("--csv", metavar="CSV", help="write poses as CSV")
     add_output_option(parser)
+    add_stations_option(parser)
 
 
 def _host_config(args, recorded: dict | None = None) -> HostConfig:
@@ -110,6 +112,7 @@ class _Session:
         self.view = None  # a host.view.ViewServer, when --view
         self.view_ids: set[int] = set()
         self.view_constellation = None
+        self.view_stations: list | None = None  # the scene's base stations: the pipeline's own
 
     def data(self, data: bytes, time_ns: int) -> None:
         """Bytes that arrived at time_ns."""
@@ -124,7 +127,8 @@ class _Session:
             if not ids <= self.view_ids:  # a board the scene does not show yet: add it
                 from host.view import scene_for
                 self.view_ids |= ids
-                self.view.set_scene(scene_for({i: self.view_constellation for i in sorted(self.view_ids)}))
+                self.view.set_scene(scene_for({i: self.view_constellation for i in sorted(self.view_ids)},
+                                              base_stations=self.view_stations))
             self.view.publish([view_pose(p) for p in poses])
         self.report_events()
         if self.link is not None:
@@ -240,6 +244,15 @@ def _summary(pipeline: HostPipeline, link: SerialLink | None, writer: OutputSet,
             CalibrationSource.BROADCAST: "the base station's broadcast"}[source]
             + (f", applied {when - pipeline.devices[device].first_arrival_s:.1f} s after the device's first frame"
                if when is not None and source is CalibrationSource.BROADCAST else ""))
+    if len(pipeline.stations) > 1 or s.sweeps_by_station.keys() - {0}:
+        lines.append("  sweeps by base station: " + ", ".join(
+            f"{k} {n}" + ("" if k in pipeline.stations else " (no pose: dropped)")
+            for k, n in sorted(s.sweeps_by_station.items())))
+        for (device, station), source in sorted(s.station_calibration.items()):
+            lines.append(f"  device {device} base station {station} calibration: " + {
+                CalibrationSource.NONE: "none received (uncalibrated; [host.stations.calibration] sets one)",
+                CalibrationSource.CONFIG: "configured",
+                CalibrationSource.BROADCAST: "its broadcast"}[source])
     for device, status in sorted(s.status.items()):
         lines.append(f"  device {device} status: edges {status.edges_captured}, overwritten "
                      f"{status.captures_overwritten}, syncs {status.syncs_decoded} ok {status.syncs_rejected} "
@@ -254,7 +267,8 @@ def view_pose(p) -> dict:
     """A pipeline PoseOutput as the live view takes it."""
     e = p.estimate
     return {"id": p.object_id, "time_s": p.time_s, "position": [float(v) for v in e.position],
-            "quaternion": [float(v) for v in e.quaternion], "seen": list(p.seen)}
+            "quaternion": [float(v) for v in e.quaternion], "seen": list(p.seen),
+            "station": p.station, "stations": list(p.stations)}
 
 
 def _open_outputs(args) -> OutputSet:
@@ -283,7 +297,9 @@ def track_command(args) -> int:
     try:
         constellation = _load_constellation(args.constellation or "paper-triangle")
         config = _host_config(args)
-    except ValueError as exc:
+        if args.stations:
+            config = with_stations(config, stations_file(args.stations))
+    except (ValueError, CommandError) as exc:
         return fail(args.command, str(exc))
     console = Console()
     files = [f for f in (args.out, args.csv, args.record) if f]
@@ -302,7 +318,8 @@ def track_command(args) -> int:
         pipeline = HostPipeline(constellation, config)
         session = _Session(pipeline, writer, console, recorder, link)
         if args.view:
-            session.view = start_view(args.view_port, {})
+            session.view_stations = view_stations(pipeline)
+            session.view = start_view(args.view_port, {}, session.view_stations)
             session.view_constellation = constellation
         console.say(f"tracking {args.port} at {args.baud} baud with constellation {constellation.name!r} "
                     f"({constellation.size} sensors); Ctrl-C to stop")
@@ -390,6 +407,10 @@ def replay_command(args) -> int:
     with reader:
         meta = reader.metadata
         try:
+            stations = stations_file(args.stations) if args.stations else None
+        except CommandError as exc:
+            return fail(args.command, str(exc))
+        try:
             if args.constellation:
                 constellation = _load_constellation(args.constellation)
             elif "constellation" in meta:
@@ -399,6 +420,11 @@ def replay_command(args) -> int:
             config = _host_config(args, meta.get("host"))
         except (ValueError, KeyError, TypeError) as exc:
             return fail(args.command, f"{args.file}: metadata unusable: {type(exc).__name__}: {exc}")
+        try:
+            if stations is not None:
+                config = with_stations(config, stations)
+        except CommandError as exc:
+            return fail(args.command, str(exc))
         console = Console()
         files = [f for f in (args.out, args.csv) if f]
         writer = _open_outputs(args)
