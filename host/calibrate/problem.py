@@ -11,7 +11,7 @@ A station's rotor axis points not in CAL_NAMES (R1's axis point, R2's along x an
 station's broadcast values: with the station's pose free they are its position (R1), or they move
 no plane to first order (R2 along x, R2 along z beside R1's along z; only through the mrad fan tilts).
 
-Measurement model (host.measurement.predict_angles, plus the once-per-revolution gib term):
+Measurement model (host.measurement.predict_angles, with the once-per-revolution gib terms):
     measured = a + phase + gib_sin sin(a) + gib_cos cos(a),  a the fan plane angle of the point.
 Noise model: within one sweep, every angle shares one rotor error (that revolution's angle and speed
 error at the object) on top of independent timing noise: covariance sigma_w^2 I + sigma_b^2 11^T per
@@ -62,15 +62,14 @@ class StationCalibration:
                                   (v[1], v[2]), (v[3], v[4]), (v[5], v[6]), (v[7], v[8]))
 
     def plane_calibration(self) -> Calibration:
-        """The host's plane model of it (the gib terms are added by ``measured_angles``)."""
-        return Calibration(offset_r1=self.offset_r1, offset_r2=self.offset_r2, tilt=self.tilt, phase=self.phase)
+        """The host's measurement model of it."""
+        return Calibration(offset_r1=self.offset_r1, offset_r2=self.offset_r2, tilt=self.tilt, phase=self.phase,
+                           gib_sin=self.gib_sin, gib_cos=self.gib_cos)
 
 
 def measured_angles(points: np.ndarray, axis: int, cal: StationCalibration) -> np.ndarray:
     """The angle rotor ``axis`` of a station with ``cal`` measures for station-frame points (M, 3)."""
-    angle = predict_angles(points, axis, cal.plane_calibration())
-    plane = angle - cal.phase[axis]
-    return angle + cal.gib_sin[axis] * np.sin(plane) + cal.gib_cos[axis] * np.cos(plane)
+    return predict_angles(points, axis, cal.plane_calibration())
 
 
 @dataclass(frozen=True)
