@@ -38,6 +38,10 @@ CAL_NAMES = ("offset_r2_y", "tilt_az", "tilt_el", "phase_az", "phase_el",
 _AXIS_CAL = {0: ("tilt_az", "phase_az", "gib_sin_az", "gib_cos_az"),
              1: ("offset_r2_y", "tilt_el", "phase_el", "gib_sin_el", "gib_cos_el")}
 POSE_SIZE = 6
+# A weak prior on the trajectory's third differences (its jerk), so that control poses with few or no
+# angles (the object out of view for a while) stay determined: 1-sigma of the jerk, m/s^3 and rad/s^3.
+# A hand reaches a few m/s^3; where angles exist they outweigh this by orders of magnitude.
+JERK_SIGMA = (100.0, 300.0)
 
 
 @dataclass(frozen=True)
@@ -196,9 +200,17 @@ class Problem:
         mean = np.bincount(self.sweep_of, r, minlength=len(self.sweep_count)) / self.sweep_count
         return (r - c * mean[self.sweep_of]) / white
 
+    def prior_residuals(self, x: np.ndarray) -> np.ndarray:
+        """The trajectory's jerk prior, whitened ((knots - 3) * 6,)."""
+        c = self.control(x)
+        d3 = c[3:] - 3 * c[2:-1] + 3 * c[1:-2] - c[:-3]
+        h3 = self.spline.spacing_s ** 3
+        scale = np.repeat(np.array(JERK_SIGMA) * h3, 3)
+        return (d3 / scale).ravel()
+
     def residuals(self, x: np.ndarray) -> np.ndarray:
-        """The whitened residuals least squares minimises (M,)."""
-        return self.whiten(self.raw_residuals(x))
+        """The whitened residuals least squares minimises: every angle's (M,), then the jerk prior's."""
+        return np.concatenate([self.whiten(self.raw_residuals(x)), self.prior_residuals(x)])
 
     # -- structure ----------------------------------------------------------------------------------
     def sparsity(self) -> sp.csr_matrix:
@@ -230,7 +242,13 @@ class Problem:
         by_sweep = sp.csr_matrix((np.ones(obs.size), (self.sweep_of, m)), shape=(len(self.sweep_count), obs.size))
         union = by_sweep.T @ (by_sweep @ depends)
         union.data[:] = 1.0
-        return union.tocsr()
+        n = lay.knots - 3
+        r = np.repeat(np.arange(n * POSE_SIZE), 4)
+        q = np.repeat(np.arange(n), POSE_SIZE)[:, None] + np.arange(4)
+        comp = np.tile(np.arange(POSE_SIZE), n)[:, None]
+        c = (lay.knot_start + POSE_SIZE * q + comp).ravel()
+        prior = sp.csr_matrix((np.ones(len(r)), (r, c)), shape=(n * POSE_SIZE, lay.size))
+        return sp.vstack([union, prior]).tocsr()
 
 
 def rms(values: np.ndarray) -> float:
