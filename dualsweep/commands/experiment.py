@@ -7,7 +7,7 @@ from pathlib import Path
 
 from protocol.constellation import Constellation
 
-from ..experiments import budget, chain, table1
+from ..experiments import budget, chain, stations, table1
 from ..sweep.executors import ExecutorError
 from . import cli_errors
 
@@ -65,6 +65,15 @@ def register(subparsers) -> None:
     qu.add_argument("--objects", type=_positive_int, default=49, metavar="K", help="objects per grid (default 49)")
     qu.add_argument("--seed", type=_seed, default=1, help="seed (default 1)")
     qu.set_defaults(func=run_quantisation)
+    st = sub.add_parser("stations", help="several base stations: coverage, accuracy with 1, 2 and 4 stations, "
+                                         "the cost of sharing the room",
+                        description="Coverage of a 5 x 5 x 2 m room, then dualsweep run's loop on the "
+                                    "four-stations room with its first 1, 2 and 4 stations (quad and the "
+                                    "3-sensor triangle), and with the stations in time division or free-running.")
+    st.add_argument("--duration", type=cli_errors.seconds, default=60.0, metavar="S",
+                    help="emulated seconds per run (default %(default)s)")
+    st.add_argument("--seed", type=_seed, default=1, help="seed of every run (default 1)")
+    st.set_defaults(func=run_stations)
 
 
 def _command_line(args) -> str:
@@ -158,4 +167,12 @@ def run_latency(args) -> int:
 def run_quantisation(args) -> int:
     """Handler of `dualsweep experiment quantisation`."""
     print(budget.quantisation_markdown(budget.quantisation_rows(args.objects, seed=args.seed)))
+    return 0
+
+
+def run_stations(args) -> int:
+    """Handler of `dualsweep experiment stations`."""
+    command = f"dualsweep experiment stations --duration {args.duration:g} --seed {args.seed}"
+    print(stations.markdown(stations.coverage_rows(), stations.accuracy_rows(args.duration, args.seed),
+                            stations.sharing_rows(args.duration, args.seed), command))
     return 0
