@@ -181,11 +181,16 @@ class Timeline:
                    (z1[:-1] + raw["jitter"][:, 0], z2[:-1] + raw["jitter"][:, 1]), bits,
                    int(nxt["z_int"][0]), active)
         self._chunks[c] = ch
-        for old in [k for k in self._chunks if k < c - 2]:
-            del self._chunks[old]
-        for old in [k for k in self._raw if k < c - 1]:
-            del self._raw[old]
+        _forget_before(self._chunks, self._raw, c)
         return ch
+
+
+def _forget_before(chunks: dict, raw: dict, c: int) -> None:
+    """Keep the chunks a front end may still ask for (c - 2 on) and the draws the next chunk needs."""
+    for old in [k for k in chunks if k < c - 2]:
+        del chunks[old]
+    for old in [k for k in raw if k < c - 1]:
+        del raw[old]
 
 
 class LockedTimeline:
@@ -231,8 +236,5 @@ class LockedTimeline:
         ch = Chunk(c, m.first, m.origin, (z1, z2), (np.diff(z1), np.diff(z2)), tuple(raw["coef"]),
                    (z1[:-1] + raw["jitter"][:, 0], z2[:-1] + raw["jitter"][:, 1]), bits, m.next_origin, active)
         self._chunks[c] = ch
-        for old in [k for k in self._chunks if k < c - 2]:
-            del self._chunks[old]
-        for old in [k for k in self._raw if k < c - 1]:
-            del self._raw[old]
+        _forget_before(self._chunks, self._raw, c)
         return ch

@@ -24,6 +24,7 @@ from host.measurement import Calibration, StationPose
 from host.pipeline import CalibrationSource, EventCode, HostPipeline
 from host.solvers import solve_pose
 from protocol import BaseStationInfo, PulseFlags, SensorPulse, Sweep
+from tests.helpers.synth import rot as rotation
 
 TICK_HZ = 72_000_000
 PERIOD = 4_800_000                  # 15 Hz rotors
@@ -48,17 +49,6 @@ def quaternion(R) -> tuple:
     """w-first quaternion of a rotation (w > 0 for these look-at rotations: trace > -1)."""
     w = math.sqrt(max(1.0 + np.trace(R), 0.0)) / 2.0
     return (w, (R[2, 1] - R[1, 2]) / (4 * w), (R[0, 2] - R[2, 0]) / (4 * w), (R[1, 0] - R[0, 1]) / (4 * w))
-
-
-def rotation(axis_angle) -> np.ndarray:
-    """Rodrigues' formula."""
-    v = np.asarray(axis_angle, float)
-    t = np.linalg.norm(v)
-    if t < 1e-15:
-        return np.eye(3)
-    k = v / t
-    K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
-    return np.eye(3) + math.sin(t) * K + (1 - math.cos(t)) * K @ K
 
 
 @dataclasses.dataclass
