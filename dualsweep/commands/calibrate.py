@@ -4,13 +4,17 @@ from __future__ import annotations
 import argparse
 import sys
 
+import numpy as np
+
 from protocol import Constellation
 
 from host.calibrate import CAL_NAMES, CalibrationDataError, calibrate, observations, read_streams
+from host.calibrate.gauge import in_room
 from host.calibrate.problem import StationCalibration
 from host.calibrate.samples import broadcast_calibration
 from host.calibrate.writer import stations_toml, summary_lines
 from host.config import TIMINGS
+from host.geometry import rotation_from_quaternion
 
 from .cli_errors import fail, integer, number
 from .track import constellation_from_table
@@ -25,6 +29,18 @@ def _names(text: str) -> tuple[str, ...]:
         raise argparse.ArgumentTypeError(f"{', '.join(bad)}: allowed a comma-separated list of "
                                          f"{', '.join(CAL_NAMES)}, or 'all' (every one but the phases)")
     return names
+
+
+def _pose(text: str):
+    try:
+        v = [float(x) for x in text.split(",")]
+    except ValueError:
+        v = []
+    q = np.array(v[3:])
+    if len(v) != 7 or not np.all(np.isfinite(v)) or abs(np.linalg.norm(q) - 1.0) > 1e-6:
+        raise argparse.ArgumentTypeError(f"{text!r}: allowed 7 comma-separated numbers x,y,z,w,qx,qy,qz: the "
+                                         f"position (m) and a unit quaternion (station -> room)")
+    return rotation_from_quaternion(q), np.array(v[:3])
 
 
 def register(subparsers) -> None:
@@ -43,6 +59,9 @@ def register(subparsers) -> None:
                    help="the board to use when the recording has several")
     p.add_argument("--reference", type=integer(0, 3), metavar="ID",
                    help="the station that is the room frame (default: the lowest id seen)")
+    p.add_argument("--reference-pose", type=_pose, metavar="X,Y,Z,W,QX,QY,QZ",
+                   help="the reference station's surveyed pose in your room frame: the stations are written in "
+                        "that frame (default: the room frame is the reference station's)")
     p.add_argument("--estimate", type=_names, default=(), metavar="NAMES",
                    help=f"rotor terms to estimate besides the poses: comma-separated {', '.join(CAL_NAMES)}, or "
                         f"'all'; default none (each station's broadcast values are held; docs/calibrate.md)")
@@ -88,6 +107,8 @@ def calibrate_command(args) -> int:
                            spacing_cycles=args.knot_spacing)
     except (CalibrationDataError, ValueError) as exc:
         return fail(args.command, str(exc), code=1 if isinstance(exc, CalibrationDataError) else 2)
+    if args.reference_pose is not None:
+        result = in_room(result, *args.reference_pose)
     text = stations_toml(result, args.recording)
     for line in summary_lines(result):
         print(line, file=sys.stderr)

@@ -39,7 +39,7 @@ def station_table(est: StationEstimate, free: tuple[str, ...], reference: bool) 
     rot_sd = [_sd(est, i) * 1e3 for i in range(3, 6)]
     lines = ["[[host.stations]]", f"id = {est.station_id}"]
     if reference:
-        lines.append("# the reference: the room frame is this station's frame (the gauge)")
+        lines.append("# the reference (the gauge): its pose is the room frame's definition, not an estimate")
     lines += [
         f"position_m = [{', '.join(_num(v) for v in est.position)}]"
         + ("" if reference else f"  # 1-sigma {' / '.join(f'{s:.3g}' for s in pos_sd)} mm (room x / y / z)"),

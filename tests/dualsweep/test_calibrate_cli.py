@@ -107,3 +107,36 @@ def test_wrong_constellation_refused(tmp_path, capsys):
     _record(rec, _sweeps(obs))
     assert main(["calibrate", str(rec), "--constellation", "paper-triangle"]) == 1
     assert "sweeps of 4 sensors but the constellation has 3" in capsys.readouterr().err
+
+
+def test_reference_pose_puts_the_stations_in_the_surveyed_room(tmp_path):
+    """--reference-pose: station 0 surveyed at its room pose, so both come out in the room's frame."""
+    stations, to0, p1 = syn.two_stations(calibrated=False)
+    motion = syn.cubic_motion(np.random.default_rng(22), 5.0, extent=0.8)
+
+    def pose(t):
+        R, p = motion(t)
+        return to0 @ R, to0 @ (p - p1)
+    obs = syn.observe(stations, pose, QUAD.positions, 5.0)
+    rec, out = tmp_path / "walk.raw", tmp_path / "room.toml"
+    _record(rec, _sweeps(obs))
+    x, y, z, w = Rotation.from_matrix(to0.T).as_quat()
+    survey = ",".join(repr(float(v)) for v in (*p1, w, x, y, z))
+    assert main(["calibrate", str(rec), "--out", str(out), f"--reference-pose={survey}"]) == 0
+    table = tomllib.loads(out.read_text())["host"]["stations"]
+    assert np.abs(np.array(table[0]["position_m"]) - p1).max() < 1e-12
+    # station 1 stands at (2.4, 2.4, 2.4) in the room, looking at (0, 0, 1)
+    assert np.abs(np.array(table[1]["position_m"]) - [2.4, 2.4, 2.4]).max() < 1e-4
+    w, x, y, z = table[1]["orientation"]
+    truth = syn.look_at(np.array([2.4, 2.4, 2.4]), [0, 0, 1.0])
+    assert (Rotation.from_quat([x, y, z, w]) * Rotation.from_matrix(truth).inv()).magnitude() < 2e-5
+
+
+def test_reference_pose_must_be_a_pose(tmp_path, capsys):
+    rec = tmp_path / "empty.raw"
+    _record(rec, [])
+    try:
+        main(["calibrate", str(rec), "--reference-pose", "1,2,3,2,0,0,0"])
+    except SystemExit as exc:
+        assert exc.code == 2
+    assert "7 comma-separated numbers x,y,z,w,qx,qy,qz" in capsys.readouterr().err
