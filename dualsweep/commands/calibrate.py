@@ -109,6 +109,10 @@ def calibrate_command(args) -> int:
         return fail(args.command, str(exc), code=1 if isinstance(exc, CalibrationDataError) else 2)
     if args.reference_pose is not None:
         result = in_room(result, *args.reference_pose)
+    for sid in obs.station_ids:
+        if sid not in stream.broadcasts:
+            print(f"warning: station {sid}'s broadcast calibration is not in the recording (record longer: under "
+                  f"time division it takes tens of seconds): its rotor terms were held at zero", file=sys.stderr)
     text = stations_toml(result, args.recording)
     for line in summary_lines(result):
         print(line, file=sys.stderr)

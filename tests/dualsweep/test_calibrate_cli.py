@@ -71,7 +71,9 @@ def test_calibrate_recording_to_toml(tmp_path, capsys):
     assert set(table[1]["calibration"]) == {"offset_r1", "offset_r2", "tilt", "phase", "gib_sin", "gib_cos"}
     text = out.read_text()
     assert "1-sigma" in text and "residual rms" in text
-    assert "station 1: at [" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "station 1: at [" in err
+    assert "station 0's broadcast calibration is not in the recording" in err
 
 
 def test_recording_without_sweeps_refused(tmp_path, capsys):
