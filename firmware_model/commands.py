@@ -35,8 +35,11 @@ class Commands:
                           self.rotor_rate_mhz, self.cfg.baud, self.channels)
 
     def _command(self, raw: bytes | None, x: int, frames: list) -> None:
+        before = self.stream
         reply = self._answer(raw, x)
         frames.append(self._frame(reply))
+        if self.stream == StreamMode.PER_PULSE and before != StreamMode.PER_PULSE:
+            self._announce_open(frames)  # the windows already open get their SweepStart after the Ack
 
     def _answer(self, raw: bytes | None, x: int):
         command = BoardSession.receive(raw)

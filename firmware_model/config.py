@@ -12,7 +12,7 @@ from protocol.config_reader import Reader, read_table
 
 from .uart import UartDivider, divider_for
 
-STREAM_MODES = ("off", "per_sweep", "per_revolution")
+STREAM_MODES = ("off", "per_sweep", "per_revolution", "per_pulse")
 
 # key: (type, low, high): the allowed closed range of each numeric key
 _RANGES: dict[str, tuple[type, float, float]] = {
@@ -100,7 +100,7 @@ class BoardConfig:
     usb_latency_timer_ms: int = 16     # USB-serial bridge (FTDI) latency timer
     usb_packet_bytes: int = 64         # USB bulk packet, 2 of which are the bridge's status bytes
     usb_out_latency_us: int = 1000     # host write to the bridge's UART TX (one USB frame)
-    stream: str = "per_sweep"          # Sweep streaming at power-on: off, per_sweep, per_revolution
+    stream: str = "per_sweep"          # Sweep streaming at power-on: off, per_sweep, per_revolution, per_pulse
     status_interval_ms: int = 1000     # Status period at power-on, 0 = off
     lock_syncs: int = 3                # consecutive consistent syncs to lock
     unlock_misses: int = 3             # consecutive missing syncs to unlock

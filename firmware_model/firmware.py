@@ -33,7 +33,8 @@ GPIO_EXTRA_PIN_CYCLES = 12  # GPIO handler: each further pending pin
 # waits behind the capture handlers of the same flash (four at ~180 cycles each, measured on the ARM
 # image: 11 us), so 10 us split one sync into two; distinct syncs are half a revolution apart.
 MERGE_US = 100
-_STREAM = {"off": StreamMode.OFF, "per_sweep": StreamMode.PER_SWEEP, "per_revolution": StreamMode.PER_REVOLUTION}
+_STREAM = {"off": StreamMode.OFF, "per_sweep": StreamMode.PER_SWEEP, "per_revolution": StreamMode.PER_REVOLUTION,
+           "per_pulse": StreamMode.PER_PULSE}
 
 
 def boot_peripherals(chip, config: BoardConfig, sensors: int, x: int) -> tuple[int, list[int]]:

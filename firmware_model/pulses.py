@@ -2,9 +2,10 @@
 laser-pulse candidates of the open sweep windows (part of the firmware, see firmware.py)."""
 from __future__ import annotations
 
-from protocol import PulseFlags
+from protocol import PulseFlags, StreamMode
 
 OVERWRITTEN = int(PulseFlags.OVERWRITTEN)
+PER_PULSE = int(StreamMode.PER_PULSE)
 
 
 class PulseAssembly:
@@ -31,7 +32,7 @@ class PulseAssembly:
             if lost:
                 self._mark(s, tick, OVERWRITTEN)
             if self.prev_rise[s] >= 0:  # the pulse before it was no P1 of a sync
-                self._candidate(s, self.prev_rise[s], self.prev_fall[s], self.prev_flags[s])
+                self._candidate(s, self.prev_rise[s], self.prev_fall[s], self.prev_flags[s], frames)
                 self.prev_rise[s] = -1
             return
         self._pulse(s, rise, tick, soft, frames)
@@ -55,23 +56,26 @@ class PulseAssembly:
                 self._sync(s, ref, code, frames)
                 return
         if self.prev_rise[s] >= 0:
-            self._candidate(s, self.prev_rise[s], self.prev_fall[s], self.prev_flags[s])
-        if fall >= 0:
+            self._candidate(s, self.prev_rise[s], self.prev_fall[s], self.prev_flags[s], frames)
+        if fall >= 0 and not (self.stream == PER_PULSE and self.spec.find_p1(fall - rise) < 0):
             self.prev_rise[s], self.prev_fall[s], self.prev_flags[s] = rise, fall, flags
-        else:  # without its fall it cannot be a P1
+        else:  # without its fall, or (per pulse: sent now) too narrow or too wide for any P1, it is no P1
             self.prev_rise[s] = -1
-            self._candidate(s, rise, -1, flags)
+            self._candidate(s, rise, fall, flags, frames)
 
-    def _candidate(self, s: int, rise: int, fall: int, flags: int) -> None:
-        """A laser pulse for every open window it lies in (several stations' windows may overlap)."""
-        for w in self.windows:
-            self._slot(w, s, rise, fall, flags)
+    def _candidate(self, s: int, rise: int, fall: int, flags: int, frames: list) -> None:
+        """A laser pulse for every open window it lies in (several stations' windows may overlap);
+        per pulse, a Crossing for each at once."""
+        for k, w in enumerate(self.windows):
+            if self._slot(w, s, rise, fall, flags) and self.stream == PER_PULSE:
+                frames.append(self._frame(self._crossing(k, s, rise, fall, flags)))
 
     @staticmethod
-    def _slot(w, s: int, rise: int, fall: int, flags: int) -> None:
-        """A laser pulse for window ``w``; several: keep the widest complete one (reflections)."""
+    def _slot(w, s: int, rise: int, fall: int, flags: int) -> bool:
+        """A laser pulse for window ``w``; several: keep the widest complete one (reflections). False: not
+        in the window."""
         if not (w.open and w.start <= rise < w.end):
-            return
+            return False
         width = fall - rise if fall >= 0 else -1  # a pulse without its fall ranks below any complete one
         w.slot_count[s] += 1
         w.slot_flags[s] |= flags
@@ -79,3 +83,4 @@ class PulseAssembly:
             w.slot_rise[s] = rise
             w.slot_fall[s] = fall
             w.slot_width[s] = width
+        return True

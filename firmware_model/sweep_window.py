@@ -4,13 +4,15 @@ closes (part of the firmware). Several stations' windows may be open at once (fr
 stations): a pulse belongs to every open window it lies in."""
 from __future__ import annotations
 
-from protocol import PulseFlags, SensorPulse, StreamMode, Sweep
+from protocol import Crossing, PulseFlags, SensorPulse, StreamMode, Sweep, SweepStart
 
 from .sync_lock import MAX_STATIONS
 
 U32 = 0xFFFFFFFF
 SEEN, MULTIPLE, NO_FALL, SOFTWARE = (int(f) for f in (PulseFlags.SEEN, PulseFlags.MULTIPLE, PulseFlags.NO_FALL,
                                                         PulseFlags.SOFTWARE))
+PER_PULSE = int(StreamMode.PER_PULSE)
+WIDTH_MAX = 0xFFFF  # Crossing.width saturates here
 
 
 class Window:
@@ -68,7 +70,29 @@ class SweepWindow:
         if check and end <= self._now(self.x):
             self.window_due = True
 
-    def _open_window(self, station: int, s: int, axis: int, t: int) -> None:
+    def _sweep_start(self, station: int) -> SweepStart:
+        w = self.windows[station]
+        return SweepStart(w.axis, station, w.index, w.sync, w.period & U32)
+
+    def _crossing(self, station: int, s: int, rise: int, fall: int, flags: int) -> Crossing:
+        """Per pulse: sensor ``s``'s pulse, just slotted into ``station``'s window, as its Crossing."""
+        w = self.windows[station]
+        ref = w.sync_rise[s] if w.sync_rise[s] >= 0 else w.sync
+        flags |= SEEN | (SOFTWARE if s >= 4 else 0) | (MULTIPLE if w.slot_count[s] > 1 else 0)
+        if fall >= 0:
+            width = min(fall - rise, WIDTH_MAX)
+        else:
+            width = 0
+            flags |= NO_FALL
+        return Crossing(s, w.axis, station, flags, w.index & 0xFFFF, (rise - ref) & U32, width)
+
+    def _announce_open(self, frames: list) -> None:
+        """SetStream switched to per pulse: a SweepStart for each window already open (by station)."""
+        for k, w in enumerate(self.windows):
+            if w.open:
+                frames.append(self._frame(self._sweep_start(k)))
+
+    def _open_window(self, station: int, s: int, axis: int, t: int, frames: list) -> None:
         n = self.n
         st = self.stations[station]
         w = self.windows[station]
@@ -90,6 +114,8 @@ class SweepWindow:
         w.slot_flags = [0] * n
         self.window_due = False
         self._arm_window(sum(o.open for o in self.windows) > 1)
+        if self.stream == PER_PULSE:
+            frames.append(self._frame(self._sweep_start(station)))
 
     def _window_ended(self, x: int, frames: list) -> None:
         """MR1 fired: close the windows that have ended."""
@@ -105,9 +131,12 @@ class SweepWindow:
 
     def _close_window(self, station: int, frames: list) -> None:
         w = self.windows[station]
+        per_pulse = self.stream == PER_PULSE
         for s in range(self.n):  # the last pulse of each sensor, if it lies in this window
             if self.prev_rise[s] >= 0:
-                self._slot(w, s, self.prev_rise[s], self.prev_fall[s], self.prev_flags[s])
+                if self._slot(w, s, self.prev_rise[s], self.prev_fall[s], self.prev_flags[s]) and per_pulse:
+                    frames.append(self._frame(self._crossing(station, s, self.prev_rise[s], self.prev_fall[s],
+                                                             self.prev_flags[s])))
         w.open = False
         if self._first_window() >= 0:  # MR1 was armed for this one (or an earlier end): the next one's now
             self.window_due = False
@@ -126,7 +155,7 @@ class SweepWindow:
             else:
                 flags |= NO_FALL
             pulses.append(SensorPulse((w.slot_rise[s] - ref) & U32, fall, flags))
-        if self.stream == StreamMode.OFF:
+        if self.stream == StreamMode.OFF or per_pulse:  # per pulse: the SweepStart and Crossings were the stream
             return
         sweep = Sweep(w.axis, w.index, w.sync, w.period & U32, tuple(pulses), station)
         if self.stream == StreamMode.PER_SWEEP:

@@ -113,7 +113,7 @@ class SyncLock:
             self._arm_next(station, axis)
         if self.windows[station].open:  # the station's previous window is over when its next sync comes
             self._close_window(station, frames)
-        self._open_window(station, s, axis, t)
+        self._open_window(station, s, axis, t, frames)
         self._data_bit(station, bit, frames)
 
     def _too_early(self, st: StationLock, axis: int, t: int) -> bool:

@@ -29,6 +29,10 @@ class SyncSpec:
                 return i
         return -1
 
+    def find_p1(self, width: int) -> int:
+        """The axis whose P1 width window holds ``width``, or -1: a pulse that can be no sync's P1."""
+        return self._find(self.p1_width, width)
+
     def classify(self, w1: int, gap: int, w2: int) -> tuple[int, int, int] | None:
         """(axis, station, bit) of a pulse pair, or None when any of the three is out of every window."""
         axis = self._find(self.p1_width, w1)

@@ -51,6 +51,7 @@ void commands_answer(struct fw *fw, const uint8_t *raw, int n, struct core_pass 
     uint8_t body[FRAME_MIN_BYTES + DEVICE_INFO_BYTES + CORE_MAX_SENSORS];
     uint8_t *p = body + FRAME_HEADER_BYTES;
     unsigned type, payload_len;
+    unsigned before = fw->stream;
     if (!session_receive(&cmd, raw, n)) {  /* a Nack is its own reply */
         type = MSG_NACK;
         payload_len = pack_nack(p, cmd.type, cmd.seq, cmd.nack_reason);
@@ -82,4 +83,6 @@ void commands_answer(struct fw *fw, const uint8_t *raw, int n, struct core_pass 
     }
     uint16_t seq = output_take_seq(fw);
     output_emit(pass, body, frame_finish(body, type, seq, fw->device, payload_len), seq, type, -1);
+    if (fw->stream == STREAM_PER_PULSE && before != STREAM_PER_PULSE)
+        window_announce_open(fw, pass);  /* the windows already open get their SweepStart after the Ack */
 }

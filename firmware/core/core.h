@@ -44,14 +44,17 @@ struct sync_spec {
     int64_t p1_nominal[2];          /* P1's nominal width by axis: the timing reference */
 };
 
-/* One edge from a handler to the main loop (firmware.py's ring tuple). */
-struct core_edge {
+/* One edge from a handler to the main loop (firmware.py's ring tuple). 12 bytes, word-aligned: the
+ * int64's natural 8-byte alignment would pad each entry to 16, 256 bytes of the edge ring's 1 KB
+ * (Cortex-M3 loads a 64-bit value from any word address). */
+struct __attribute__((packed, aligned(4))) core_edge {
     int64_t tick;                   /* on the 64-bit time base */
     uint8_t sensor;
     uint8_t level;
     uint8_t lost;                   /* an edge before it was overwritten, or the ring had no room */
     uint8_t soft;                   /* PulseFlags.SOFTWARE for a GPIO timestamp, else 0 */
 };
+_Static_assert(sizeof(struct core_edge) == 12, "an edge ring entry is 12 bytes");
 
 /* The broadcast receiver (firmware_model/broadcast.py). */
 #define BROADCAST_PAYLOAD_BYTES 23u

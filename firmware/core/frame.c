@@ -90,6 +90,31 @@ unsigned pack_base_station_info(uint8_t *p, const struct msg_base_station_info *
     return BASE_STATION_INFO_BYTES;
 }
 
+unsigned pack_sweep_start(uint8_t *p, unsigned axis, unsigned base_station, uint32_t sweep_index,
+                          uint64_t sync_tick, uint32_t period_ticks)
+{
+    /* "<BBIQI": axis, base_station, index, sync tick, period */
+    p[0] = (uint8_t)axis;
+    p[1] = (uint8_t)base_station;
+    put_u32(p + 2, sweep_index);
+    put_u64(p + 6, sync_tick);
+    put_u32(p + 14, period_ticks);
+    return SWEEP_START_BYTES;
+}
+
+unsigned pack_crossing(uint8_t *p, unsigned sensor, unsigned axis, unsigned base_station, unsigned flags,
+                       unsigned sweep_index, uint32_t rise, unsigned width)
+{
+    /* "<BBBHIH": sensor, axis | station << 1, flags, index (low 16 bits), rise, width */
+    p[0] = (uint8_t)sensor;
+    p[1] = (uint8_t)(axis | base_station << 1);
+    p[2] = (uint8_t)flags;
+    put_u16(p + 3, sweep_index & 0xFFFFu);
+    put_u32(p + 5, rise);
+    put_u16(p + 9, width);
+    return CROSSING_BYTES;
+}
+
 unsigned frame_finish(uint8_t *body, unsigned type, unsigned seq, unsigned device, unsigned payload_len)
 {
     /* "<BBHHH": version, type, seq (mod 2^16), device, payload length */

@@ -16,7 +16,7 @@
 /* protocol.MessageType */
 enum msg_type {
     MSG_DEVICE_INFO = 0x01, MSG_SWEEP = 0x02, MSG_STATUS = 0x03, MSG_PONG = 0x04, MSG_ACK = 0x05,
-    MSG_NACK = 0x06, MSG_BASE_STATION_INFO = 0x07,
+    MSG_NACK = 0x06, MSG_BASE_STATION_INFO = 0x07, MSG_SWEEP_START = 0x08, MSG_CROSSING = 0x09,
     MSG_PING = 0x81, MSG_GET_INFO = 0x82, MSG_SET_STREAM = 0x83, MSG_RESET_COUNTERS = 0x84,
 };
 
@@ -36,6 +36,9 @@ enum nack_reason {
 #define NACK_BYTES           4u
 #define SET_STREAM_BYTES     3u
 #define BASE_STATION_INFO_BYTES 37u
+#define SWEEP_START_BYTES    18u   /* v1.2 */
+#define CROSSING_BYTES       11u   /* v1.2 */
+#define CROSSING_WIDTH_MAX   0xFFFFu
 /* The longest body the board sends: a Sweep of 16 sensors. */
 #define FRAME_BODY_MAX (FRAME_MIN_BYTES + SWEEP_HEAD_BYTES + 16u * SWEEP_PULSE_BYTES)
 
@@ -68,6 +71,10 @@ unsigned pack_token(uint8_t *p, uint32_t token);
 unsigned pack_ack(uint8_t *p, unsigned command_type, unsigned command_seq);
 unsigned pack_nack(uint8_t *p, unsigned command_type, unsigned command_seq, unsigned reason);
 unsigned pack_base_station_info(uint8_t *p, const struct msg_base_station_info *m);
+unsigned pack_sweep_start(uint8_t *p, unsigned axis, unsigned base_station, uint32_t sweep_index,
+                          uint64_t sync_tick, uint32_t period_ticks);
+unsigned pack_crossing(uint8_t *p, unsigned sensor, unsigned axis, unsigned base_station, unsigned flags,
+                       unsigned sweep_index, uint32_t rise, unsigned width);
 
 /* The header in body[0..8) and the CRC-32 after the payload_len payload bytes; returns the body length. */
 unsigned frame_finish(uint8_t *body, unsigned type, unsigned seq, unsigned device, unsigned payload_len);

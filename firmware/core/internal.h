@@ -16,6 +16,7 @@
 #define STREAM_OFF            0u
 #define STREAM_PER_SWEEP      1u
 #define STREAM_PER_REVOLUTION 2u
+#define STREAM_PER_PULSE      3u   /* v1.2: SweepStart at each window's open, a Crossing per pulse */
 
 /* Python's // and >> on ints round towards minus infinity; C's / and >> do not say so for negative
  * numbers, and the firmware's differences can be negative. */
@@ -36,8 +37,9 @@ static inline unsigned timer_bits(unsigned t) { return t < 2 ? 32u : 16u; }
 /* pulses.c */
 void pulses_init(struct fw *fw);
 void pulses_edge(struct fw *fw, const struct core_edge *e, struct core_pass *pass);
-void pulses_candidate(struct fw *fw, unsigned s, int64_t rise, int64_t fall, unsigned flags);
-void pulses_slot(struct window *w, unsigned s, int64_t rise, int64_t fall, unsigned flags);
+void pulses_candidate(struct fw *fw, unsigned s, int64_t rise, int64_t fall, unsigned flags, struct core_pass *pass);
+/* 1 if the pulse lies in window w (and is now in its slot), else 0. */
+int  pulses_slot(struct window *w, unsigned s, int64_t rise, int64_t fall, unsigned flags);
 
 /* sync_lock.c */
 void lock_init(struct fw *fw);
@@ -47,7 +49,12 @@ void lock_missed(struct fw *fw);
 
 /* sweep_window.c */
 void window_init(struct fw *fw);
-void window_open(struct fw *fw, unsigned station, unsigned s, unsigned axis, int64_t t);
+void window_open(struct fw *fw, unsigned station, unsigned s, unsigned axis, int64_t t, struct core_pass *pass);
+/* Per pulse: sensor s's pulse, just slotted into station's window, as its Crossing frame. */
+void window_crossing(struct fw *fw, unsigned station, unsigned s, int64_t rise, int64_t fall, unsigned flags,
+                     struct core_pass *pass);
+/* SetStream switched to per pulse: a SweepStart for each window already open (by station). */
+void window_announce_open(struct fw *fw, struct core_pass *pass);
 void window_close(struct fw *fw, unsigned station, struct core_pass *pass);
 /* MR1 fired: close the windows that have ended. */
 void window_ended(struct fw *fw, struct core_pass *pass);

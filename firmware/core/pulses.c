@@ -23,11 +23,11 @@ static void mark(struct fw *fw, unsigned s, int64_t tick, unsigned flag)
     }
 }
 
-void pulses_slot(struct window *w, unsigned s, int64_t rise, int64_t fall, unsigned flags)
+int pulses_slot(struct window *w, unsigned s, int64_t rise, int64_t fall, unsigned flags)
 {
     /* several pulses in one window (reflections): keep the widest complete one */
     if (!(w->open && w->start <= rise && rise < w->end))
-        return;
+        return 0;
     uint32_t rise_at = (uint32_t)(rise - w->sync);
     /* a pulse without its fall ranks below any complete one; a complete one is shorter than its window */
     int64_t width = fall >= 0 ? (int64_t)(uint32_t)(fall - rise) : -1;
@@ -46,13 +46,16 @@ void pulses_slot(struct window *w, unsigned s, int64_t rise, int64_t fall, unsig
             w->slot_flags[s] |= (uint8_t)SLOT_NO_FALL;
         }
     }
+    return 1;
 }
 
-/* A laser pulse for every open window it lies in (several stations' windows may overlap). */
-void pulses_candidate(struct fw *fw, unsigned s, int64_t rise, int64_t fall, unsigned flags)
+/* A laser pulse for every open window it lies in (several stations' windows may overlap); per
+ * pulse, a Crossing for each at once. */
+void pulses_candidate(struct fw *fw, unsigned s, int64_t rise, int64_t fall, unsigned flags, struct core_pass *pass)
 {
     for (unsigned k = 0; k < MAX_STATIONS; k++)
-        pulses_slot(&fw->win[k], s, rise, fall, flags);
+        if (pulses_slot(&fw->win[k], s, rise, fall, flags) && fw->stream == STREAM_PER_PULSE)
+            window_crossing(fw, k, s, rise, fall, flags, pass);
 }
 
 /* A pulse is held back until the next one shows it was not a sync's P1 (or its window closes), so a
@@ -72,14 +75,14 @@ static void pulse(struct fw *fw, unsigned s, int64_t rise, int64_t fall, unsigne
         }
     }
     if (fw->prev_rise[s] >= 0)
-        pulses_candidate(fw, s, fw->prev_rise[s], fw->prev_fall[s], fw->prev_flags[s]);
-    if (fall >= 0) {
+        pulses_candidate(fw, s, fw->prev_rise[s], fw->prev_fall[s], fw->prev_flags[s], pass);
+    if (fall >= 0 && !(fw->stream == STREAM_PER_PULSE && sync_find_p1(&fw->spec, fall - rise) < 0)) {
         fw->prev_rise[s] = rise;
         fw->prev_fall[s] = fall;
         fw->prev_flags[s] = (uint8_t)flags;
-    } else {  /* without its fall it cannot be a P1 */
+    } else {  /* without its fall, or (per pulse: sent now) too narrow or too wide for any P1, it is no P1 */
         fw->prev_rise[s] = -1;
-        pulses_candidate(fw, s, rise, -1, flags);
+        pulses_candidate(fw, s, rise, fall, flags, pass);
     }
 }
 
@@ -103,7 +106,7 @@ void pulses_edge(struct fw *fw, const struct core_edge *e, struct core_pass *pas
         if (e->lost)
             mark(fw, s, tick, FLAG_OVERWRITTEN);
         if (fw->prev_rise[s] >= 0) {  /* the pulse before it was no P1 of a sync */
-            pulses_candidate(fw, s, fw->prev_rise[s], fw->prev_fall[s], fw->prev_flags[s]);
+            pulses_candidate(fw, s, fw->prev_rise[s], fw->prev_fall[s], fw->prev_flags[s], pass);
             fw->prev_rise[s] = -1;
         }
         return;

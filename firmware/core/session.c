@@ -50,7 +50,7 @@ int session_receive(struct session_command *cmd, const uint8_t *raw, int n)
     if (type == MSG_PING) {
         cmd->token = get_u32(payload);
     } else if (type == MSG_SET_STREAM) {
-        if (payload[0] > 2)                               /* 9: StreamMode.PER_REVOLUTION is the last */
+        if (payload[0] > 3)                               /* 9: StreamMode.PER_PULSE is the last */
             return refuse(cmd, type, seq, NACK_BAD_VALUE);
         cmd->sweeps = payload[0];
         cmd->status_interval_ms = (uint16_t)get_u16(payload + 1);

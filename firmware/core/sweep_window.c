@@ -53,7 +53,44 @@ static void arm_window(struct fw *fw, int check)
         fw->window_due = 1;
 }
 
-void window_open(struct fw *fw, unsigned station, unsigned s, unsigned axis, int64_t t)
+/* The SweepStart of station's window (per pulse). */
+static __attribute__((noinline)) void send_sweep_start(struct fw *fw, unsigned station, struct core_pass *pass)
+{
+    uint8_t body[FRAME_MIN_BYTES + SWEEP_START_BYTES];
+    const struct window *w = &fw->win[station];
+    unsigned payload = pack_sweep_start(body + FRAME_HEADER_BYTES, w->axis, station, w->index, (uint64_t)w->sync,
+                                        w->period);
+    uint16_t seq = output_take_seq(fw);
+    output_emit(pass, body, frame_finish(body, MSG_SWEEP_START, seq, fw->device, payload), seq, MSG_SWEEP_START, -1);
+}
+
+__attribute__((noinline)) void window_crossing(struct fw *fw, unsigned station, unsigned s, int64_t rise, int64_t fall, unsigned flags,
+                     struct core_pass *pass)
+{
+    uint8_t body[FRAME_MIN_BYTES + CROSSING_BYTES];
+    const struct window *w = &fw->win[station];
+    /* from this sensor's own capture of the sync, or the sync's if it missed it (as window_close) */
+    uint32_t ref = w->sync_rise[s] != SYNC_RISE_NONE ? (uint32_t)(int32_t)w->sync_rise[s] : 0;
+    unsigned width = 0;
+    flags |= FLAG_SEEN | (s >= 4 ? FLAG_SOFTWARE : 0) | (w->slot_count[s] > 1 ? FLAG_MULTIPLE : 0);
+    if (fall >= 0)
+        width = fall - rise < CROSSING_WIDTH_MAX ? (unsigned)(fall - rise) : CROSSING_WIDTH_MAX;
+    else
+        flags |= FLAG_NO_FALL;
+    unsigned payload = pack_crossing(body + FRAME_HEADER_BYTES, s, w->axis, station, flags, w->index,
+                                     (uint32_t)(rise - w->sync) - ref, width);
+    uint16_t seq = output_take_seq(fw);
+    output_emit(pass, body, frame_finish(body, MSG_CROSSING, seq, fw->device, payload), seq, MSG_CROSSING, -1);
+}
+
+void window_announce_open(struct fw *fw, struct core_pass *pass)
+{
+    for (unsigned k = 0; k < MAX_STATIONS; k++)
+        if (fw->win[k].open)
+            send_sweep_start(fw, k, pass);
+}
+
+void window_open(struct fw *fw, unsigned station, unsigned s, unsigned axis, int64_t t, struct core_pass *pass)
 {
     const struct station_lock *st = &fw->st[station];
     struct window *w = &fw->win[station];
@@ -78,6 +115,8 @@ void window_open(struct fw *fw, unsigned station, unsigned s, unsigned axis, int
     w->sync_rise[s] = 0;
     fw->window_due = 0;
     arm_window(fw, open_count(fw) > 1);
+    if (fw->stream == STREAM_PER_PULSE)
+        send_sweep_start(fw, station, pass);
 }
 
 void window_ended(struct fw *fw, struct core_pass *pass)
@@ -95,21 +134,13 @@ void window_ended(struct fw *fw, struct core_pass *pass)
         window_close(fw, (unsigned)k, pass);
 }
 
-void window_close(struct fw *fw, unsigned station, struct core_pass *pass)
+/* The closed window's Sweep (per sweep, per revolution). Its own function, so the Sweep's body is on
+ * the stack only here, not under the Crossings window_close sends. */
+static __attribute__((noinline)) void send_sweep(struct fw *fw, unsigned station, struct core_pass *pass)
 {
     uint8_t body[FRAME_BODY_MAX];
     struct window *w = &fw->win[station];
     unsigned n = fw->n;
-    for (unsigned s = 0; s < n; s++)  /* the last pulse of each sensor, if it lies in this window */
-        if (fw->prev_rise[s] >= 0)
-            pulses_slot(w, s, fw->prev_rise[s], fw->prev_fall[s], fw->prev_flags[s]);
-    w->open = 0;
-    if (window_first(fw) >= 0) {  /* MR1 was armed for this one (or an earlier end): the next one's now */
-        fw->window_due = 0;
-        arm_window(fw, 1);
-    }
-    if (fw->stream == STREAM_OFF)
-        return;  /* nothing is built: the frame would take a seq */
     uint8_t *p = body + FRAME_HEADER_BYTES;
     p += pack_sweep_head(p, w->axis, station, n, w->index, (uint64_t)w->sync, w->period);
     for (unsigned s = 0; s < n; s++) {
@@ -148,4 +179,22 @@ void window_close(struct fw *fw, unsigned station, struct core_pass *pass)
     uint16_t seq = output_take_seq(fw);
     unsigned len = frame_finish(body, MSG_SWEEP, seq, fw->device, payload);
     output_emit(pass, body, len, seq, MSG_SWEEP, w->end);
+}
+
+void window_close(struct fw *fw, unsigned station, struct core_pass *pass)
+{
+    struct window *w = &fw->win[station];
+    int per_pulse = fw->stream == STREAM_PER_PULSE;
+    for (unsigned s = 0; s < fw->n; s++)  /* the last pulse of each sensor, if it lies in this window */
+        if (fw->prev_rise[s] >= 0 && pulses_slot(w, s, fw->prev_rise[s], fw->prev_fall[s], fw->prev_flags[s])
+            && per_pulse)
+            window_crossing(fw, station, s, fw->prev_rise[s], fw->prev_fall[s], fw->prev_flags[s], pass);
+    w->open = 0;
+    if (window_first(fw) >= 0) {  /* MR1 was armed for this one (or an earlier end): the next one's now */
+        fw->window_due = 0;
+        arm_window(fw, 1);
+    }
+    if (fw->stream == STREAM_OFF || per_pulse)
+        return;  /* nothing is built: the frame would take a seq; per pulse, SweepStart and Crossings were sent */
+    send_sweep(fw, station, pass);
 }

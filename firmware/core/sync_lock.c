@@ -215,7 +215,7 @@ void lock_sync(struct fw *fw, unsigned s, int64_t t, unsigned axis, unsigned sta
     }
     if (w->open)  /* the station's previous window is over when its next sync comes */
         window_close(fw, station, pass);
-    window_open(fw, station, s, axis, t);
+    window_open(fw, station, s, axis, t, pass);
     data_bit(fw, station, bit, pass);
 }
 

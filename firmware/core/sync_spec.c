@@ -51,6 +51,11 @@ static int find(const int64_t *lo, const int64_t *hi, unsigned count, int64_t va
     return -1;
 }
 
+int sync_find_p1(const struct sync_spec *spec, int64_t width)
+{
+    return find(spec->p1_lo, spec->p1_hi, 2, width);
+}
+
 int sync_classify(const struct sync_spec *spec, int64_t w1, int64_t gap, int64_t w2,
                   unsigned *axis, unsigned *station, unsigned *bit)
 {

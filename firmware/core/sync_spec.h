@@ -9,4 +9,7 @@
 int sync_classify(const struct sync_spec *spec, int64_t w1, int64_t gap, int64_t w2,
                   unsigned *axis, unsigned *station, unsigned *bit);
 
+/* The axis whose P1 width window holds width, or -1: a pulse that can be no sync's P1. */
+int sync_find_p1(const struct sync_spec *spec, int64_t width);
+
 #endif
