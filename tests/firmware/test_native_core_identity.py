@@ -4,7 +4,7 @@ firmware_model's Firmware, on the same world edges and host commands, give byte-
 
 Each world run drives three objects (the preset's, twelve sensors of which eight are on GPIO, and six)
 through the emulator's World, and writes a schedule of commands into each board: GetInfo, Ping,
-SetStream per revolution / off / per sweep with several Status intervals, ResetCounters, the
+SetStream per revolution / per pulse / off / per sweep with several Status intervals, ResetCounters, the
 conformance suite's malformed commands, damaged, merged, oversize and flooding frames. The station
 runs feed one object's synthetic edges of two and four base stations, time-division and free-running,
 with the same schedule of commands.
@@ -55,6 +55,8 @@ RUNS = [
         {"capture_handler_cycles": 1500, "gpio_handler_cycles": 2000, "main_edge_cycles": 3000,
          "main_frame_cycles": 20_000, "edge_buffer_entries": 4, "tx_buffer_bytes": 128, "baud": 9600,
          "usb_packet_bytes": 16, "status_interval_ms": 20}),
+    # per pulse from power-on: a SweepStart and Crossings, until the schedule switches the mode
+    Run("paper-per-pulse", "paper", 15, 40, 140_000, {"stream": "per_pulse", "status_interval_ms": 100}),
 ]
 assert sum(r.min_edges for r in RUNS) >= 10**6
 
@@ -92,6 +94,7 @@ def command_schedule(duration_s: int, objects: int) -> list[tuple[int, int, byte
         yield ping
         yield encode(SetStream(StreamMode.PER_REVOLUTION, 250, seq=next(seq)))
         yield encode(ResetCounters(seq=next(seq)))
+        yield encode(SetStream(StreamMode.PER_PULSE, 100, seq=next(seq)))   # mid-window: SweepStarts for the open ones
         yield bytes(damaged)
         yield encode(SetStream(StreamMode.OFF, 0, seq=next(seq)))
         yield bytes(range(1, 101)) + b"\x00"                          # oversize: 100 bytes, BAD_FRAME
@@ -186,6 +189,10 @@ STATION_RUNS = [
     StationsRun("two-stations-free-running", "free-running", (1, 0), (15.0, 15.011), 23),
     StationsRun("four-stations-free-running-slow-main-loop", "free-running", (0, 1, 2, 3), (15.0, 15.004, 14.993, 15.009),
                 24, {"main_edge_cycles": 2500, "edge_buffer_entries": 16, "unlock_misses": 2}),
+    StationsRun("four-stations-free-running-per-pulse", "free-running", (3, 1, 0, 2), (15.0, 14.996, 15.007, 15.002),
+                25, {"stream": "per_pulse"}),
+    StationsRun("two-stations-time-division-per-pulse-slow-main-loop", "time-division", (1, 2), None, 26,
+                {"stream": "per_pulse", "main_edge_cycles": 2500, "edge_buffer_entries": 16}),
 ]
 STATIONS_S = 30
 SENSORS = 6  # four on the timer captures, two on GPIO
@@ -226,5 +233,10 @@ def test_native_core_streams_are_the_python_firmwares_with_several_stations(run)
     assert [state[f"cycle{k}"] for k in run.stations] == [cycle] * len(run.stations)
     if run.sharing == "free-running":
         assert sum(any(p.flags & protocol.PulseFlags.MULTIPLE for p in m.pulses) for m in sweeps) > len(sweeps) // 2
+    if run.board.get("stream") == "per_pulse":  # real per-pulse output of every station
+        crossings = [m for m in messages if isinstance(m, protocol.Crossing)]
+        starts = [m for m in messages if isinstance(m, protocol.SweepStart)]
+        assert {m.base_station for m in crossings} == {m.base_station for m in starts} == set(run.stations)
+        assert len(crossings) > 4 * len(starts)
     print(f"{run.name}: {len(edges)} edges, {len(sweeps)} sweeps "
           f"{ {k: sum(m.base_station == k for m in sweeps) for k in run.stations} }")

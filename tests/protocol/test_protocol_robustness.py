@@ -109,8 +109,8 @@ def test_payload_that_does_not_fit_its_type():
     assert single(raw_frame(0x03, 1, bytes(39))).cause is ErrorCause.PAYLOAD  # Status is 40 bytes
     sweep = struct.pack("<BBBBIQI", 0, 0, 2, 0, 1, 2, 3) + bytes(9)  # says 2 pulses, holds 1
     assert single(raw_frame(0x02, 1, sweep)).cause is ErrorCause.PAYLOAD
-    error = single(raw_frame(0x83, 1, struct.pack("<BH", 3, 10)))
-    assert error.cause is ErrorCause.VALUE and "sweeps is 3" in error.detail
+    error = single(raw_frame(0x83, 1, struct.pack("<BH", 4, 10)))
+    assert error.cause is ErrorCause.VALUE and "sweeps is 4" in error.detail
     assert single(raw_frame(0x02, 1, struct.pack("<BBBBIQI", 2, 0, 0, 0, 1, 2, 3))).cause is ErrorCause.VALUE
 
 

@@ -48,9 +48,12 @@ LAYOUT = {
     "SetStream": [("sweeps", 1), ("status_interval_ms", 2)],
     "Ack": [("command_type", 1), ("command_seq", 2)],
     "Nack": [("command_type", 1), ("command_seq", 2), ("reason", 1)],
+    # v1.2 (§3.9, §3.10); Crossing's axis and station share one byte, "where"
+    "SweepStart": [("axis", 1), ("base_station", 1), ("sweep_index", 4), ("sync_tick", 8), ("period_ticks", 4)],
+    "Crossing": [("sensor", 1), ("where", 1), ("flags", 1), ("sweep_index", 2), ("rise", 4), ("width", 2)],
 }
 TYPE_CODE = {"DeviceInfo": 0x01, "Sweep": 0x02, "Status": 0x03, "Pong": 0x04, "Ack": 0x05, "Nack": 0x06,
-             "BaseStationInfo": 0x07, "Ping": 0x81, "GetInfo": 0x82, "SetStream": 0x83, "ResetCounters": 0x84}
+             "BaseStationInfo": 0x07, "SweepStart": 0x08, "Crossing": 0x09, "Ping": 0x81, "GetInfo": 0x82, "SetStream": 0x83, "ResetCounters": 0x84}
 # v1.1's BaseStationInfo: u8 base_station, u32 rotor_rate_mhz, then signed i32 fields (§3.8)
 SIGNED_I32 = ("r1_offset_um", "r2_offset_um", "r1_tilt_urad", "r2_tilt_urad")
 
@@ -62,6 +65,8 @@ def reference_frame(kind: str, fields: dict) -> bytes:
                       fw_patch=fields["firmware_version"][2], n=len(fields["channels"]))
     if kind == "Sweep":
         values["n"] = len(fields["pulses"])
+    if kind == "Crossing":
+        values["where"] = fields["axis"] + 2 * fields["base_station"]
     if kind == "BaseStationInfo":
         signed = [v for name in SIGNED_I32 for v in (fields[name] if isinstance(fields[name], list) else [fields[name]])]
         payload = bytes([fields["base_station"]]) + fields["rotor_rate_mhz"].to_bytes(4, "little") + \
@@ -114,6 +119,35 @@ def test_ping_vector_as_derived_by_hand_in_the_doc():
     assert VECTORS["messages"][0]["hex"] == frame.hex()
 
 
+def test_crossing_vector_as_derived_by_hand_in_the_doc():
+    # docs/protocol.md §3.10's worked example: the body's bytes written out by hand, the CRC by zlib's
+    # published algorithm (the bit-wise reference), the COBS groups by hand.
+    body = bytes.fromhex("01 09 0001 0700 0B00" "02 07 03 E903 C0270900 E001")
+    assert crc32_reference(body) == 0x3F7BAB08
+    frame = bytes.fromhex("03 0109 03 0107 02 0B 09 020703E903C02709 07 E00108AB7B3F 00")
+    assert cobs_reference(body + bytes.fromhex("08AB7B3F")) + b"\x00" == frame
+    crossing = protocol.Crossing(sensor=2, axis=1, base_station=3, flags=protocol.PulseFlags.SEEN | protocol.PulseFlags.MULTIPLE,
+                                 sweep_index=1001, rise=600_000, width=480, seq=0x0100, device=7)
+    assert encode(crossing) == frame and len(frame) == 25  # the doc's 25 bytes on the wire
+    assert Decoder().feed(frame) == [crossing]
+    start = bytes.fromhex("01 08 0101 0700 1200" "01 03 E9030000 9A78563412000000 003E4900")
+    assert crc32_reference(start) == 0x1001BA23 and len(start) + 4 == 30
+    assert encode(protocol.SweepStart(1, 3, 1001, 0x123456789A, 4_800_000, seq=0x0101, device=7)) == \
+        cobs_reference(start + bytes.fromhex("23BA0110")) + b"\x00"
+
+
+def test_v12_values_out_of_range_are_value_errors():
+    def frame(kind, payload):
+        header = bytes([1, kind, 1, 0, 7, 0, len(payload), 0])
+        return cobs_reference(header + payload + crc32_reference(header + payload).to_bytes(4, "little")) + b"\x00"
+    crossing = bytes([2, 0x08, 1, 0, 0, 1, 0, 0, 0, 5, 0])           # station bits say 4: bit 3 set
+    start = bytes([2, 0]) + bytes(16)                                  # axis 2
+    for data, cause in ((frame(0x09, crossing), "value"), (frame(0x08, start), "value"),
+                        (frame(0x09, crossing[:10]), "payload"), (frame(0x08, start + b"\x00"), "payload")):
+        (error,) = Decoder().feed(data)
+        assert isinstance(error, protocol.DecodeError) and error.cause.value == cause, (data.hex(), error)
+
+
 @pytest.mark.parametrize("vector", VECTORS["messages"], ids=lambda v: v["name"])
 def test_message_vector(vector):
     frame = bytes.fromhex(vector["hex"])
@@ -144,7 +178,7 @@ def test_frames_quoted_in_the_doc_are_golden_vectors():
     sweep = doc[doc.index("wire     "):]
     sweep = sweep[:sweep.index("```")]
     quoted += ["".join(re.findall(r"\b[0-9A-F]{2}\b", text)).lower() for text in (example, sweep)]
-    assert len(quoted) == 8 and set(quoted) <= known
+    assert len(quoted) == 11 and set(quoted) <= known
 
 
 def crc8_reference(data: bytes) -> int:
