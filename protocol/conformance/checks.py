@@ -8,8 +8,8 @@ from dataclasses import dataclass, fields
 
 from ..framing import DecodeError, is_command, seq_gap
 from ..broadcast import FRAME_BITS, OFFSET_UNIT_UM, TILT_UNIT_URAD
-from ..messages import (PROTOCOL_VERSION, Ack, Axis, BaseStationInfo, Channel, DeviceInfo, Nack, NackReason,
-                        PulseFlags, Status, Sweep)
+from ..messages import (PROTOCOL_VERSION, Ack, Axis, BaseStationInfo, Channel, Crossing, DeviceInfo, Nack, NackReason,
+                        PulseFlags, Status, Sweep, SweepStart)
 from .exchange import ACKED, MALFORMED, Exchange
 
 DEFAULT_PERIOD_TOLERANCE = 0.02  # a base station's speed control holds its rate far tighter than 2 %
@@ -325,13 +325,104 @@ def check_base_station_info(exchange: Exchange, period_tolerance: float = DEFAUL
                    f"tilts {r.r1_tilt_urad} / {r.r2_tilt_urad} urad")
 
 
+def _acked_at(exchange: Exchange, name: str) -> tuple[int | None, object]:
+    """The index of the reply to the first probe ``name`` (None: unanswered) and the reply."""
+    for sent in exchange.probes(name)[:1]:
+        reply = exchange.first_reply(sent)
+        if reply is not None:
+            return reply[0], reply[1].item
+    return None, None
+
+
+def check_per_pulse(exchange: Exchange, period_tolerance: float = DEFAULT_PERIOD_TOLERANCE) -> CheckResult:
+    """v1.2: per pulse, each window's SweepStart before its Crossings, the Crossings inside their window, no
+    Sweeps; per sweep again afterwards. A board refusing per pulse with Nack BAD_VALUE (1.0, 1.1) passes."""
+    name = "per_pulse"
+    description = ("SetStream per pulse (v1.2, optional): SweepStart before its Crossings, Crossings in their "
+                   "window, no Sweeps; per sweep restored after")
+    start, reply = _acked_at(exchange, "per_pulse")
+    if start is None:
+        return CheckResult(name, description, False, f"SetStream(PER_PULSE): no reply within {exchange.timeout_s:g} s")
+    if isinstance(reply, Nack):
+        if reply.reason == NackReason.BAD_VALUE:
+            return CheckResult(name, description, True, "refused with Nack BAD_VALUE: a board without per-pulse "
+                                                        "streaming (protocol 1.0 or 1.1), as §3.6 allows")
+        return CheckResult(name, description, False, f"SetStream(PER_PULSE) refused with Nack {_reason(reply.reason)}; "
+                                                     f"a board without per pulse answers BAD_VALUE")
+    end, back = _acked_at(exchange, "per_sweep_again")
+    stop = end if end is not None else len(exchange.received)
+    info = device_info_of(exchange)
+    nominal = info.tick_hz * 1000 / info.rotor_rate_mhz if info and info.tick_hz > 0 and info.rotor_rate_mhz > 0 else 0
+    problems: list[str] = []
+    windows: dict[tuple[int, int, int], SweepStart] = {}   # (device, station, axis | index & 0xFFFF << 1)
+    last_start: dict[tuple[int, int], SweepStart] = {}
+    seen: set[tuple] = set()
+    starts = crossings = 0
+    for received in exchange.received[start + 1:stop]:
+        item, at = received.item, f"at {received.time:.3f} s"
+        if isinstance(item, Sweep):
+            problems.append(f"Sweep {item.sweep_index} {at} while per pulse (only SweepStart and Crossing)")
+        elif isinstance(item, SweepStart):
+            starts += 1
+            key = (item.device, item.base_station)
+            before = last_start.get(key)
+            if before is not None:
+                step = (item.sweep_index - before.sweep_index) & 0xFFFFFFFF
+                if not 0 < step < 0x80000000:
+                    problems.append(f"SweepStart {at}: index {before.sweep_index}->{item.sweep_index} does not advance")
+                elif (item.axis != before.axis) != (step % 2 == 1):
+                    problems.append(f"SweepStart {at}: axis {Axis(item.axis).name} {step} window(s) after "
+                                    f"{Axis(before.axis).name}; axes must alternate")
+                if item.sync_tick <= before.sync_tick:
+                    problems.append(f"SweepStart {at}: sync tick {item.sync_tick} not after {before.sync_tick}")
+            if nominal and abs(item.period_ticks - nominal) > period_tolerance * nominal:
+                problems.append(f"SweepStart {at}: period {item.period_ticks} ticks, nominal {nominal:.0f}")
+            last_start[key] = item
+            windows[(item.device, item.base_station, item.axis | (item.sweep_index & 0xFFFF) << 1)] = item
+        elif isinstance(item, Crossing):
+            crossings += 1
+            window = windows.get((item.device, item.base_station, item.axis | item.sweep_index << 1))
+            where = f"Crossing of sensor {item.sensor} {at} (station {item.base_station}, index {item.sweep_index})"
+            if window is None:
+                problems.append(f"{where}: no SweepStart of its window before it")
+                continue
+            if info is not None and item.sensor >= info.sensor_count:
+                problems.append(f"{where}: sensor {item.sensor}, DeviceInfo says {info.sensor_count} sensors")
+            if not item.flags & PulseFlags.SEEN:
+                problems.append(f"{where}: no SEEN flag")
+            if not item.rise < window.period_ticks:
+                problems.append(f"{where}: rise {item.rise} outside its window's period of {window.period_ticks} ticks")
+            if item.flags & PulseFlags.NO_FALL and item.width:
+                problems.append(f"{where}: NO_FALL but width {item.width} (must be 0)")
+            pulse = (item.device, item.base_station, item.axis, window.sweep_index, item.sensor)
+            if pulse in seen and not item.flags & PulseFlags.MULTIPLE:
+                problems.append(f"{where}: not the sensor's first in its window, but no MULTIPLE flag")
+            seen.add(pulse)
+    if not problems and not (starts and crossings):
+        problems.append(f"{starts} SweepStart and {crossings} Crossings while per pulse; at least one of each is "
+                        f"needed (is the board under a running base station?)")
+    if end is None:
+        problems.append(f"SetStream(PER_SWEEP) after per pulse: no reply within {exchange.timeout_s:g} s")
+    else:
+        after = [r.item for r in exchange.received[end + 1:]]
+        stray = [m for m in after if isinstance(m, (SweepStart, Crossing))]
+        if stray:
+            problems.append(f"{len(stray)} SweepStart/Crossing after per sweep was acknowledged")
+        if isinstance(back, Ack) and not any(isinstance(m, Sweep) for m in after):
+            problems.append("no Sweep after per sweep was asked again: per sweep not restored")
+    return _result(name, description, problems,
+                   f"{starts} SweepStart and {crossings} Crossings, each after its window's SweepStart and inside "
+                   f"its period; no Sweep while per pulse; Sweeps again after per sweep")
+
+
 def run_checks(exchange: Exchange, *, period_tolerance: float = DEFAULT_PERIOD_TOLERANCE) -> list[CheckResult]:
     """Every conformance check over one recorded exchange, in report order; a check that cannot evaluate what
     the board sent is a FAIL saying why, and the others still run."""
     checks = [("device_info", check_device_info), ("ping", check_ping), ("frames_valid", check_frames),
               ("sequence", check_sequence), ("acks", check_acks), ("nack_malformed", check_nacks),
               ("sweeps", lambda ex: check_sweeps(ex, period_tolerance)), ("status_counters", check_status),
-              ("base_station_info", lambda ex: check_base_station_info(ex, period_tolerance))]
+              ("base_station_info", lambda ex: check_base_station_info(ex, period_tolerance)),
+              ("per_pulse", lambda ex: check_per_pulse(ex, period_tolerance))]
     results = []
     for name, check in checks:
         try:

@@ -108,11 +108,16 @@ def plan(duration_s: float, *, first_seq: int = 1) -> list[Probe]:
         command("set_stream", f"SetStream(PER_SWEEP, status every {STATUS_INTERVAL_MS} ms)",
                 SetStream(StreamMode.PER_SWEEP, STATUS_INTERVAL_MS), listen_s=half),
         command("reset_counters", "ResetCounters", ResetCounters(), listen_s=half),
+        # 1.2: a quarter of the duration per pulse, then an eighth per sweep again
+        command("per_pulse", f"SetStream(PER_PULSE, status every {STATUS_INTERVAL_MS} ms)",
+                SetStream(StreamMode.PER_PULSE, STATUS_INTERVAL_MS), listen_s=duration_s / 4),
+        command("per_sweep_again", f"SetStream(PER_SWEEP, status every {STATUS_INTERVAL_MS} ms) after per pulse",
+                SetStream(StreamMode.PER_SWEEP, STATUS_INTERVAL_MS), listen_s=duration_s / 8),
         malformed("bad_length", "SetStream with a 2-byte payload (3 required)", MessageType.SET_STREAM,
                   struct.pack("<H", STATUS_INTERVAL_MS), NackReason.BAD_LENGTH),
         malformed("bad_header_length", "Ping whose header claims 5 payload bytes for 4", MessageType.PING,
                   struct.pack("<I", 0x5EED00FF), NackReason.BAD_LENGTH, length=5),
-        malformed("bad_value", "SetStream with sweeps = 7 (allowed 0, 1, 2)", MessageType.SET_STREAM,
+        malformed("bad_value", "SetStream with sweeps = 7 (allowed 0, 1, 2, 3)", MessageType.SET_STREAM,
                   struct.pack("<BH", 7, STATUS_INTERVAL_MS), NackReason.BAD_VALUE),
         malformed("unknown_type", f"command of unknown type 0x{UNKNOWN_COMMAND_TYPE:02x}", UNKNOWN_COMMAND_TYPE,
                   b"", NackReason.UNKNOWN_TYPE),
@@ -130,5 +135,5 @@ def plan(duration_s: float, *, first_seq: int = 1) -> list[Probe]:
 
 MALFORMED = ("bad_length", "bad_header_length", "bad_value", "unknown_type", "not_a_command", "bad_version",
              "bad_crc")
-ACKED = ("set_stream", "reset_counters", "stream_off")
+ACKED = ("set_stream", "reset_counters", "per_sweep_again", "stream_off")
 

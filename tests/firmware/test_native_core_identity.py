@@ -102,7 +102,7 @@ def command_schedule(duration_s: int, objects: int) -> list[tuple[int, int, byte
         yield encode(GetInfo(seq=next(seq)))[:-1] + encode(Ping(7, seq=next(seq)))  # a lost delimiter
         yield b"".join(encode(Ping(i, seq=next(seq))) for i in range(7))  # a flood: the queue holds 4
         yield b"\x05\x11\x22\x00\x00\x00"                               # bad COBS, then empty frames
-        for probe in plan(1.0)[4:11]:                                    # the conformance suite's malformed ones
+        for probe in plan(1.0)[6:13]:                                    # the conformance suite's malformed ones
             yield probe.data
         yield encode(SetStream(StreamMode.PER_SWEEP, 0, seq=next(seq)))
         yield encode(SetStream(StreamMode.PER_SWEEP, 1000, seq=next(seq)))

@@ -26,6 +26,9 @@ def test_emulated_board_passes_every_conformance_check(tmp_path):
         assert result.returncode == 0, result.stdout + result.stderr
         lines = [line for line in result.stdout.splitlines() if line.startswith(("PASS", "FAIL"))]
         assert len(lines) >= 8 and all(line.startswith("PASS") for line in lines), result.stdout
+        # 1.2: the model streams per pulse when asked (it does not pass by refusing it)
+        (per_pulse,) = [line for line in lines if line.startswith("PASS per_pulse ")]
+        assert "Crossings, each after its window's SweepStart" in per_pulse and "refused" not in per_pulse
         suite = ET.parse(report).getroot()
         cases = suite.findall(".//testcase")
         assert len(cases) == len(lines)

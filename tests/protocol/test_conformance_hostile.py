@@ -13,7 +13,7 @@ from tests.helpers.conformance_exchanges import INFO, exchange, reply_to
 from tests.helpers.protocol_strategies import MESSAGES
 
 CHECKS = ["device_info", "ping", "frames_valid", "sequence", "acks", "nack_malformed", "sweeps", "status_counters",
-          "base_station_info"]
+          "base_station_info", "per_pulse"]
 
 
 def with_info(info):

@@ -5,10 +5,22 @@ import xml.etree.ElementTree as ET
 import pytest
 
 from dualsweep.cli import main
-from tests.helpers.protocol_fakeboard import FakeBoard
+from protocol import Nack, NackReason, SetStream, StreamMode
+from tests.helpers.protocol_fakeboard import FakeBoard as AnyModeBoard
+
+
+class FakeBoard(AnyModeBoard):
+    """The scripted board as a protocol 1.1 board: it refuses per pulse with Nack BAD_VALUE (§3.6)."""
+
+    def _command(self, item) -> None:
+        if isinstance(item, SetStream) and item.sweeps == StreamMode.PER_PULSE:
+            self.commands.append(item)
+            self._send(Nack(item.TYPE, item.seq, NackReason.BAD_VALUE))
+            return
+        super()._command(item)
 
 CHECKS = ["device_info", "ping", "frames_valid", "sequence", "acks", "nack_malformed", "sweeps", "status_counters",
-          "base_station_info"]
+          "base_station_info", "per_pulse"]
 ARGS = ["--timeout", "0.5", "--duration", "0.8"]  # the fake board answers in about 1 ms
 
 
@@ -25,7 +37,7 @@ def test_correct_board_passes_every_check(capsys, tmp_path):
         code, verdicts, lines, junit = run_suite(board, capsys, tmp_path)
     assert verdicts == dict.fromkeys(CHECKS, "PASS"), "\n".join(lines)
     assert code == 0
-    assert junit.get("tests") == "9" and junit.get("failures") == "0"
+    assert junit.get("tests") == "10" and junit.get("failures") == "0"
     assert [case.get("name") for case in junit.iter("testcase")] == CHECKS
 
 
@@ -47,6 +59,14 @@ def test_broken_board_fails_the_right_check(fault, failing, evidence, capsys, tm
     assert evidence in line
     (case,) = [c for c in junit.iter("testcase") if c.find("failure") is not None]
     assert case.get("name") == failing and evidence in case.find("failure").get("message")
+
+
+def test_a_board_that_acks_per_pulse_but_streams_sweeps_fails_per_pulse(capsys, tmp_path):
+    with AnyModeBoard() as board:
+        code, verdicts, lines, junit = run_suite(board, capsys, tmp_path)
+    assert verdicts == dict.fromkeys(CHECKS, "PASS") | {"per_pulse": "FAIL"}, "\n".join(lines)
+    (line,) = [line for line in lines if line.startswith("FAIL per_pulse ")]
+    assert "while per pulse (only SweepStart and Crossing)" in line and code == 1
 
 
 def test_port_that_cannot_be_opened_is_a_clear_error(capsys, tmp_path):

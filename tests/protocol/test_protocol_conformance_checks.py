@@ -128,3 +128,58 @@ def test_base_station_info_is_optional_but_checked_when_sent():
     changed = check_base_station_info(exchange(stream=[sweep(i) for i in range(6)] + [
         good, dataclasses.replace(good, r1_tilt_urad=990)]))
     assert not changed.passed and "differs from the first record" in changed.evidence
+
+
+def test_per_pulse_rules():
+    from protocol import Crossing, SweepStart
+    from protocol.conformance.checks import check_per_pulse
+    from tests.helpers.conformance_exchanges import per_pulse_stream
+    ok = per_pulse_stream()
+    result = check_per_pulse(exchange(per_pulse=ok))
+    assert result.passed and "3 SweepStart and 12 Crossings" in result.evidence
+
+    def evidence(per_pulse=None, **kw):
+        result = check_per_pulse(exchange(per_pulse=per_pulse, **kw))
+        assert not result.passed
+        return result.evidence
+
+    # a Crossing before its window's SweepStart, or naming a window never started
+    assert "no SweepStart of its window before it" in evidence([ok[1], ok[0]] + ok[2:])
+    assert "no SweepStart of its window before it" in evidence(ok + [dataclasses.replace(ok[1], sweep_index=40)])
+    # the station or axis must match too: the same index of another station is another window
+    assert "no SweepStart" in evidence(ok + [dataclasses.replace(ok[-1], base_station=2)])
+    assert "no SweepStart" in evidence(ok + [dataclasses.replace(ok[-1], axis=1 - ok[-1].axis)])
+    # rise beyond its window's period, NO_FALL with a width, a second pulse without MULTIPLE, no SEEN
+    assert "outside its window's period" in evidence(ok + [dataclasses.replace(ok[-1], rise=PERIOD)])
+    assert "NO_FALL but width 300" in evidence(ok + [dataclasses.replace(ok[-1], flags=SEEN | PulseFlags.NO_FALL)])
+    assert "no MULTIPLE flag" in evidence(ok + [dataclasses.replace(ok[-2], flags=SEEN)])
+    assert "no SEEN flag" in evidence(ok + [dataclasses.replace(ok[-2], flags=PulseFlags.MULTIPLE)])
+    assert "sensor 4, DeviceInfo says 4 sensors" in evidence(ok + [dataclasses.replace(ok[-2], sensor=4)])
+    # SweepStarts: the index must advance with the axes alternating, the sync tick too
+    assert "does not advance" in evidence(ok + [ok[0]])
+    assert "axes must alternate" in evidence(ok + [dataclasses.replace(ok[0], sweep_index=9)])
+    # no Sweeps while per pulse; nothing per pulse after per sweep again, and Sweeps there
+    assert "while per pulse" in evidence(ok + [sweep(9)])
+    assert "after per sweep was acknowledged" in evidence(after_per_pulse=[sweep(9), ok[0]])
+    assert "per sweep not restored" in evidence(after_per_pulse=[])
+    assert "at least one of each" in evidence([])
+    # the index wraps: a Crossing carries the low 16 bits of its window's
+    big = 0x1_0000 + 6
+    wrapped = [SweepStart(0, 0, big, 10**9, PERIOD), Crossing(0, 0, 0, SEEN, 6, 5, 400)]
+    assert check_per_pulse(exchange(per_pulse=wrapped, after_per_pulse=[sweep(big + 1)])).passed
+
+
+def test_per_pulse_refused_as_an_older_board_does():
+    from protocol.conformance.checks import check_per_pulse
+
+    def answer(probe):
+        if probe.name == "per_pulse":
+            return Nack(probe.command_type, probe.command_seq, NackReason.BAD_VALUE)
+        return reply_to(probe)
+    result = check_per_pulse(exchange(answer=answer, per_pulse=[]))
+    assert result.passed and "protocol 1.0 or 1.1" in result.evidence
+    unknown = lambda p: Nack(p.command_type, p.command_seq, NackReason.UNKNOWN_TYPE) if p.name == "per_pulse" else reply_to(p)
+    result = check_per_pulse(exchange(answer=unknown, per_pulse=[]))
+    assert not result.passed and "Nack UNKNOWN_TYPE" in result.evidence
+    silent = lambda p: None if p.name == "per_pulse" else reply_to(p)
+    assert "no reply within 0.5 s" in check_per_pulse(exchange(answer=silent, per_pulse=[])).evidence
