@@ -186,3 +186,23 @@ def test_gpio_sensors_crossings_are_software_timestamped():
     msgs = messages(run(b, revolution_edges(2, sensors=range(5)), T0 + 4 * HALF))
     fifth = [m for m in of(Crossing, msgs) if m.sensor == 4]
     assert fifth and all(m.flags == SEEN | SOFTWARE for m in fifth)
+
+
+def test_fall_to_first_byte_with_the_measured_costs_at_both_baud_rates():
+    # BoardConfig's defaults are the ARM image's measured handler costs (capture handler 185 cycles); an
+    # isolated pulse's Crossing starts on an idle line: latch 3, entry 15, handler 185, exit 10, one pass
+    # of one edge and a 25-byte frame: 1963 cycles = 27.3 us, whatever the baud rate
+    for baud in (115_200, 921_600):
+        b = per_pulse_board(baud=baud, capture_handler_cycles=185)
+        msgs = messages(run(b, revolution_edges(2), T0 + 4 * HALF))
+        trace = {r.seq: r for r in b.take_frame_trace()}
+        first = [m for m in of(Crossing, msgs) if m.sweep_index == 0]
+        assert len(first) == 4
+        for m in first[:1]:  # sensor 0's: nothing else on the line
+            fall = T0 + 2 * HALF + LASER[m.sensor] + WIDTH
+            assert trace[m.seq].first_byte_start_ps == ps(fall + LATCH + IRQ_IN + 185 + EXIT + EDGE + FRAME + 25 * BYTE)
+            assert trace[m.seq].first_byte_start_ps - ps(fall) in range(ps(1963) - 1, ps(1963) + 2)
+        # 250 bits on the line: 624 cycles a bit-time x 10 at 115 385 baud, 78 at 923 077 (DL 3, 1 + 5/8)
+        bit_cycles = 624 if baud == 115_200 else 78
+        line = trace[first[0].seq].last_byte_end_ps - trace[first[0].seq].first_byte_start_ps
+        assert abs(line - ps(25 * 10 * bit_cycles)) <= 1
