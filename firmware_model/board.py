@@ -33,7 +33,8 @@ class FrameTrace:
 
     seq: int
     type: int                    # protocol.MessageType
-    window_close_ps: int | None  # Sweep: the end of its sweep window (the MR1 match); None for other types
+    window_close_ps: int | None  # Sweep: the end of its sweep window (the MR1 match); Crossing (1.2): the capture
+                                 # of its pulse's falling edge (its rise with NO_FALL); None for other types
     queued_ps: int               # the frame entered the TX ring (end of the main-loop pass that built it)
     first_byte_start_ps: int     # start bit of its first byte on the UART line
     last_byte_end_ps: int        # stop bit of its last byte on the UART line

@@ -68,7 +68,7 @@ class PulseAssembly:
         per pulse, a Crossing for each at once."""
         for k, w in enumerate(self.windows):
             if self._slot(w, s, rise, fall, flags) and self.stream == PER_PULSE:
-                frames.append(self._frame(self._crossing(k, s, rise, fall, flags)))
+                frames.append(self._frame(self._crossing(k, s, rise, fall, flags), fall if fall >= 0 else rise))
 
     @staticmethod
     def _slot(w, s: int, rise: int, fall: int, flags: int) -> bool:

@@ -136,7 +136,7 @@ class SweepWindow:
             if self.prev_rise[s] >= 0:
                 if self._slot(w, s, self.prev_rise[s], self.prev_fall[s], self.prev_flags[s]) and per_pulse:
                     frames.append(self._frame(self._crossing(station, s, self.prev_rise[s], self.prev_fall[s],
-                                                             self.prev_flags[s])))
+                                                             self.prev_flags[s]), self.prev_fall[s]))
         w.open = False
         if self._first_window() >= 0:  # MR1 was armed for this one (or an earlier end): the next one's now
             self.window_due = False

@@ -26,7 +26,7 @@ struct fw_params {
     uint32_t rotor_rate_mhz;
     uint32_t device_id;             /* u16 */
     uint32_t sensor_count;          /* 1..16: 4 timer captures, then PIO2_0..PIO2_11 */
-    uint32_t stream;                /* StreamMode at power-on: 0 off, 1 per sweep, 2 per revolution */
+    uint32_t stream;                /* StreamMode at power-on: 0 off, 1 per sweep, 2 per revolution, 3 per pulse */
     uint32_t status_interval_ms;    /* Status period at power-on, 0 = off */
     uint32_t lock_syncs;
     uint32_t unlock_misses;

@@ -80,7 +80,9 @@ __attribute__((noinline)) void window_crossing(struct fw *fw, unsigned station, 
     unsigned payload = pack_crossing(body + FRAME_HEADER_BYTES, s, w->axis, station, flags, w->index,
                                      (uint32_t)(rise - w->sync) - ref, width);
     uint16_t seq = output_take_seq(fw);
-    output_emit(pass, body, frame_finish(body, MSG_CROSSING, seq, fw->device, payload), seq, MSG_CROSSING, -1);
+    /* the frame trace's event tick: the edge that completed the pulse (its fall; without one, its rise) */
+    output_emit(pass, body, frame_finish(body, MSG_CROSSING, seq, fw->device, payload), seq, MSG_CROSSING,
+                fall >= 0 ? fall : rise);
 }
 
 void window_announce_open(struct fw *fw, struct core_pass *pass)

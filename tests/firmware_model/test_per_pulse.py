@@ -65,7 +65,9 @@ def test_sweep_start_at_the_windows_open_and_each_crossing_at_the_pass_that_comp
         assert queued - fall == 1838
         r = trace[1 + s]
         assert r.type == MessageType.CROSSING and r.queued_ps == ps(queued)
-        assert r.window_close_ps is None
+        # the trace's event time: the capture of the fall (CT32B0 tick fall + LATCH - BOOT, counted at the
+        # cycle it latched)
+        assert r.window_close_ps == ps(fall + LATCH)
     # the first found the line idle: its start bit at once. A Crossing is 25 x 10 bits x 624 cycles =
     # 156 000 cycles on the line at 115 385 baud, longer than the 50 000 between two sensors' pulses, so
     # each of the others waits for the one before it
