@@ -3,11 +3,12 @@ completes each pulse. Hand-made edges at 15 Hz (tests/helpers/firmware.py); ever
 is worked out by hand from the chip's documented costs (chip.py: entry 12 + 3 wait states, tail-chain
 6 + 3, exit 10; HAND_COSTS) and the edges' cycles, as tests/firmware_model/test_frame_trace.py does.
 """
-import dataclasses
+import pytest
 
 from firmware_model.board import Board
 from protocol import (Ack, Crossing, MessageType, PulseFlags, SetStream, StreamMode, Sweep, SweepStart, encode)
 
+from tests.helpers.native_core import compiler, native_board
 from tests.helpers.firmware import (HALF, LASER, PERIOD_15HZ, STATION_SHIFT, T0, WIDTH, messages, ps, pulse,
                                     quiet_config, revolution_edges, run, tdm_edges)
 
@@ -24,9 +25,22 @@ BOOT = 72_000            # CT32B0 starts at cycle 72 000: ticks are cycles - BOO
 TOLERANCE = 200 * 72     # sync_tolerance_us in ticks
 
 
-def per_pulse_board(sensors=4, **changes):
-    config = quiet_config(status_interval_ms=0, stream="per_pulse", **changes)
-    return Board(config, sensor_count=sensors, device_id=0, seed=1, nominal_rotor_hz=15.0, trace=True)
+# every test runs on the Python firmware and on the C core (natively, when a C compiler is there)
+IMPLEMENTATIONS = [Board, pytest.param(native_board, marks=pytest.mark.skipif(compiler() is None,
+                                                                             reason="no host C compiler"))]
+
+
+@pytest.fixture(params=IMPLEMENTATIONS, ids=["python", "c-core"])
+def make(request):
+    return request.param
+
+
+def board_of(make, config, sensors=4):
+    return make(config, sensor_count=sensors, device_id=0, seed=1, nominal_rotor_hz=15.0, trace=True)
+
+
+def per_pulse_board(make, sensors=4, **changes):
+    return board_of(make, quiet_config(status_interval_ms=0, stream="per_pulse", **changes), sensors)
 
 
 def of(kind, msgs):
@@ -41,8 +55,8 @@ def test_costs_are_the_ones_worked_out_by_hand():
     assert len(encode(SweepStart(0, 0, 0, 0, 0))) == START_WIRE
 
 
-def test_sweep_start_at_the_windows_open_and_each_crossing_at_the_pass_that_completes_it():
-    b = per_pulse_board()
+def test_sweep_start_at_the_windows_open_and_each_crossing_at_the_pass_that_completes_it(make):
+    b = per_pulse_board(make)
     msgs = messages(run(b, revolution_edges(3), T0 + 6 * HALF))
     trace = {r.seq: r for r in b.take_frame_trace()}
     assert not of(Sweep, msgs)  # per pulse: no Sweep at all
@@ -81,14 +95,14 @@ def test_sweep_start_at_the_windows_open_and_each_crossing_at_the_pass_that_comp
     assert msgs[10] == SweepStart(0, 0, 2, T0 + 4 * HALF + 3 - BOOT, PERIOD_15HZ, seq=10)
 
 
-def test_a_second_pulse_of_a_sensor_is_multiple_and_an_overwritten_fall_is_no_fall():
+def test_a_second_pulse_of_a_sensor_is_multiple_and_an_overwritten_fall_is_no_fall(make):
     start = T0 + 2 * HALF
     reflection = pulse(start + LASER[1] + 120_000, 800, [1])        # a second, narrower pulse of sensor 1
     # sensor 2 later: rise, then its fall and the next rise 5 cycles apart, so the capture handler (15
     # cycles of entry) reads the rise: the fall is lost, the pulse ends with NO_FALL at that rise
     c = start + 1_000_000
     lost_fall = [(c, 2, True), (c + 1500, 2, False), (c + 1505, 2, True), (c + 3000, 2, False)]
-    b = per_pulse_board()
+    b = per_pulse_board(make)
     msgs = messages(run(b, revolution_edges(2, extra=reflection + lost_fall), T0 + 4 * HALF))
     window = [m for m in of(Crossing, msgs) if m.sweep_index == 0]
     assert window == [
@@ -104,13 +118,13 @@ def test_a_second_pulse_of_a_sensor_is_multiple_and_an_overwritten_fall_is_no_fa
     assert all(m.flags == SEEN for m in of(Crossing, msgs) if m.sweep_index == 1)
 
 
-def test_a_pulse_as_wide_as_a_sync_p1_waits_for_the_window_close():
+def test_a_pulse_as_wide_as_a_sync_p1_waits_for_the_window_close(make):
     # 60 us wide: an azimuth P1's width, so it is held until the sensor's next pulse shows it was no sync;
     # none comes in this window, so it goes out when the window closes (MR1 at the elevation sync's
     # predicted time less the tolerance), in that pass
     start = T0 + 2 * HALF
     wide = pulse(start + 1_500_000, 60 * 72, [3])
-    b = per_pulse_board()
+    b = per_pulse_board(make)
     msgs = messages(run(b, revolution_edges(2, extra=wide), T0 + 4 * HALF))
     trace = {r.seq: r for r in b.take_frame_trace()}
     held = [m for m in of(Crossing, msgs) if m.sensor == 3 and m.sweep_index == 0]
@@ -121,14 +135,13 @@ def test_a_pulse_as_wide_as_a_sync_p1_waits_for_the_window_close():
     assert trace[held[1].seq].queued_ps == ps(close + IRQ_IN + 20 + EXIT + EDGE + FRAME + CROSSING_WIRE * BYTE)
 
 
-def test_a_pulse_still_high_at_the_window_close_is_in_no_window():
+def test_a_pulse_still_high_at_the_window_close_is_in_no_window(make):
     # as a Sweep leaves out a pulse whose fall comes after its window closed, so does per pulse
     start = T0 + 2 * HALF
     close = start + HALF + 3 - TOLERANCE
     straddling = [(close - 500, 0, True), (close + 500, 0, False)]
     for stream in ("per_pulse", "per_sweep"):
-        b = per_pulse_board() if stream == "per_pulse" else Board(quiet_config(status_interval_ms=0), sensor_count=4,
-                                                                  device_id=0, seed=1, nominal_rotor_hz=15.0)
+        b = board_of(make, quiet_config(status_interval_ms=0, stream=stream))
         msgs = messages(run(b, revolution_edges(2, extra=straddling), T0 + 4 * HALF))
         if stream == "per_pulse":
             assert [m.rise for m in of(Crossing, msgs) if m.sensor == 0 and m.sweep_index == 0] == [LASER[0]]
@@ -136,8 +149,8 @@ def test_a_pulse_still_high_at_the_window_close_is_in_no_window():
             assert of(Sweep, msgs)[0].pulses[0].flags == SEEN  # not MULTIPLE: the straddling pulse is not in it
 
 
-def test_switching_to_per_pulse_and_back_mid_window():
-    b = Board(quiet_config(status_interval_ms=0), sensor_count=4, device_id=0, seed=1, nominal_rotor_hz=15.0)
+def test_switching_to_per_pulse_and_back_mid_window(make):
+    b = board_of(make, quiet_config(status_interval_ms=0))
     start = T0 + 4 * HALF  # window index 2 (azimuth): sync at start, pulses at start + 600 000 + 50 000 s
     # a command reaches the board 1 ms (the bridge) + 17 bytes at 115 200 baud = 178 250 cycles after it
     # is written: these arrive after sensor 2's pulse (falling at + 701 500) and before sensor 3's (+ 750 000)
@@ -168,9 +181,9 @@ def test_switching_to_per_pulse_and_back_mid_window():
     assert [m.sweep_index for m in sweeps][-2:] == [3, 4]
 
 
-def test_per_pulse_with_two_stations_by_time_division():
+def test_per_pulse_with_two_stations_by_time_division(make):
     # station 1's laser pulses come 11 cycles later than station 0's: each Crossing says whose it was
-    b = per_pulse_board()
+    b = per_pulse_board(make)
     msgs = messages(run(b, tdm_edges(8, stations=(0, 1)), T0 + 8 * PERIOD_15HZ))
     starts = of(SweepStart, msgs)
     assert {m.base_station for m in starts} == {0, 1}
@@ -183,19 +196,19 @@ def test_per_pulse_with_two_stations_by_time_division():
         assert len([m for m in of(Crossing, msgs) if (m.base_station, m.sweep_index) == (s.base_station, s.sweep_index)]) == 4
 
 
-def test_gpio_sensors_crossings_are_software_timestamped():
-    b = per_pulse_board(sensors=5)
+def test_gpio_sensors_crossings_are_software_timestamped(make):
+    b = per_pulse_board(make, sensors=5)
     msgs = messages(run(b, revolution_edges(2, sensors=range(5)), T0 + 4 * HALF))
     fifth = [m for m in of(Crossing, msgs) if m.sensor == 4]
     assert fifth and all(m.flags == SEEN | SOFTWARE for m in fifth)
 
 
-def test_fall_to_first_byte_with_the_measured_costs_at_both_baud_rates():
+def test_fall_to_first_byte_with_the_measured_costs_at_both_baud_rates(make):
     # BoardConfig's defaults are the ARM image's measured handler costs (capture handler 185 cycles); an
     # isolated pulse's Crossing starts on an idle line: latch 3, entry 15, handler 185, exit 10, one pass
     # of one edge and a 25-byte frame: 1963 cycles = 27.3 us, whatever the baud rate
     for baud in (115_200, 921_600):
-        b = per_pulse_board(baud=baud, capture_handler_cycles=185)
+        b = per_pulse_board(make, baud=baud, capture_handler_cycles=185)
         msgs = messages(run(b, revolution_edges(2), T0 + 4 * HALF))
         trace = {r.seq: r for r in b.take_frame_trace()}
         first = [m for m in of(Crossing, msgs) if m.sweep_index == 0]
