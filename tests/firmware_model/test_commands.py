@@ -186,7 +186,7 @@ def malformed_kinds():
             s = next(seq)
             cases.append((kind, mtype, s, raw_frame(version, mtype, s, body, length=length)))
     s = next(seq)
-    cases.append(("value", 0x83, s, raw_frame(1, 0x83, s, b"\x03\x00\x00")))      # SetStream sweeps = 3
+    cases.append(("value", 0x83, s, raw_frame(1, 0x83, s, b"\x04\x00\x00")))      # SetStream sweeps = 4 (3 is per pulse)
     s = next(seq)
     cases.append(("value", 0x02, s, raw_frame(1, 0x02, s, b"\x02" + bytes(19))))  # a Sweep with axis 2
     return cases
