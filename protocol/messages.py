@@ -22,6 +22,8 @@ class MessageType(IntEnum):
     ACK = 0x05
     NACK = 0x06
     BASE_STATION_INFO = 0x07  # v1.1
+    SWEEP_START = 0x08        # v1.2
+    CROSSING = 0x09           # v1.2
     PING = 0x81
     GET_INFO = 0x82
     SET_STREAM = 0x83
@@ -51,6 +53,7 @@ class StreamMode(IntEnum):
     OFF = 0
     PER_SWEEP = 1       # each Sweep as soon as its window closes
     PER_REVOLUTION = 2  # both axes' Sweeps together, after the elevation window
+    PER_PULSE = 3       # v1.2: a SweepStart as each window opens, a Crossing as each pulse completes
 
 
 class NackReason(IntEnum):
@@ -135,6 +138,8 @@ _SET_STREAM = struct.Struct("<BH")
 _ACK = struct.Struct("<BH")
 _NACK = struct.Struct("<BHB")
 _BASE_STATION_INFO = struct.Struct("<BI8i")
+_SWEEP_START = struct.Struct("<BBIQI")
+_CROSSING = struct.Struct("<BBBHIH")
 _SWEEP_BY_COUNT: dict[int, struct.Struct] = {}  # a whole Sweep payload's layout per pulse count: one unpack
 
 
@@ -345,9 +350,9 @@ class SetStream(_Message):
         """Message from payload bytes."""
         _check_len(payload, _SET_STREAM.size, "SetStream")
         sweeps, interval = _SET_STREAM.unpack(payload)
-        if sweeps > StreamMode.PER_REVOLUTION:
-            raise PayloadValueError(f"SetStream sweeps is {sweeps}, allowed 0 (off), 1 (per sweep) or 2 "
-                                    f"(per revolution)")
+        if sweeps > StreamMode.PER_PULSE:
+            raise PayloadValueError(f"SetStream sweeps is {sweeps}, allowed 0 (off), 1 (per sweep), 2 "
+                                    f"(per revolution) or 3 (per pulse)")
         return cls(sweeps, interval, seq=seq, device=device)
 
 
@@ -420,9 +425,75 @@ class BaseStationInfo(_Message):
                    seq=seq, device=device)
 
 
+@dataclass(frozen=True, slots=True)
+class SweepStart(_Message):
+    """A sweep window opened (v1.2, per-pulse streaming): a Sweep's header without its pulses.
+
+    The Crossings that follow name it by ``sweep_index`` & 0xFFFF and by axis and base station.
+    """
+
+    axis: int
+    base_station: int
+    sweep_index: int
+    sync_tick: int          # as Sweep.sync_tick (64-bit)
+    period_ticks: int       # as Sweep.period_ticks
+    TYPE = MessageType.SWEEP_START
+
+    def pack(self) -> bytes:
+        """Payload bytes."""
+        return _SWEEP_START.pack(self.axis, self.base_station, self.sweep_index, self.sync_tick,
+                                 self.period_ticks)
+
+    @classmethod
+    def unpack(cls, payload: bytes, seq: int, device: int) -> SweepStart:
+        """Message from payload bytes."""
+        _check_len(payload, _SWEEP_START.size, "SweepStart")
+        axis, station, index, sync, period = _SWEEP_START.unpack(payload)
+        if axis > Axis.ELEVATION:
+            raise PayloadValueError(f"SweepStart axis is {axis}, allowed 0 (azimuth) or 1 (elevation)")
+        return cls(axis, station, index, sync, period, seq=seq, device=device)
+
+
+CROSSING_WIDTH_MAX = 0xFFFF  # Crossing.width saturates here
+
+
+@dataclass(frozen=True, slots=True)
+class Crossing(_Message):
+    """One sensor's laser pulse in an open sweep window, sent as soon as it is complete (v1.2, per pulse).
+
+    ``rise`` counts ticks as a Sweep's pulse rise does (after this sensor's own capture of the sync's
+    reference); ``width`` is fall - rise, saturated at 0xFFFF, and 0 with NO_FALL; ``sweep_index`` is the
+    low 16 bits of its SweepStart's index. On the wire axis and station share one byte.
+    """
+
+    sensor: int
+    axis: int
+    base_station: int
+    flags: int              # PulseFlags: SEEN always; MULTIPLE from the second pulse of a sensor in a window
+    sweep_index: int        # low 16 bits of the window's sweep_index
+    rise: int
+    width: int
+    TYPE = MessageType.CROSSING
+
+    def pack(self) -> bytes:
+        """Payload bytes."""
+        return _CROSSING.pack(self.sensor, self.axis | (self.base_station << 1), self.flags,
+                              self.sweep_index & 0xFFFF, self.rise, self.width)
+
+    @classmethod
+    def unpack(cls, payload: bytes, seq: int, device: int) -> Crossing:
+        """Message from payload bytes."""
+        _check_len(payload, _CROSSING.size, "Crossing")
+        sensor, where, flags, index, rise, width = _CROSSING.unpack(payload)
+        if where > 0x07:
+            raise PayloadValueError(f"Crossing axis/station byte is 0x{where:02X}, allowed bit 0 (axis) and "
+                                    f"bits 1-2 (station 0-3), bits 3-7 zero")
+        return cls(sensor, where & 1, where >> 1, flags, index, rise, width, seq=seq, device=device)
+
+
 MESSAGE_CLASSES = {cls.TYPE: cls for cls in
-                   (DeviceInfo, Sweep, Status, Pong, Ack, Nack, BaseStationInfo, Ping, GetInfo, SetStream,
-                    ResetCounters)}
+                   (DeviceInfo, Sweep, Status, Pong, Ack, Nack, BaseStationInfo, SweepStart, Crossing, Ping,
+                    GetInfo, SetStream, ResetCounters)}
 COMMAND_FLAG = 0x80  # set in the type code of every host-to-board command
 REPLY_TYPE = {  # every command gets exactly one reply, of this type (or a Nack)
     MessageType.GET_INFO: MessageType.DEVICE_INFO,
@@ -430,5 +501,5 @@ REPLY_TYPE = {  # every command gets exactly one reply, of this type (or a Nack)
     MessageType.SET_STREAM: MessageType.ACK,
     MessageType.RESET_COUNTERS: MessageType.ACK,
 }
-Message = (DeviceInfo | Sweep | Status | Pong | Ack | Nack | BaseStationInfo | Ping | GetInfo | SetStream
-           | ResetCounters)
+Message = (DeviceInfo | Sweep | Status | Pong | Ack | Nack | BaseStationInfo | SweepStart | Crossing | Ping
+           | GetInfo | SetStream | ResetCounters)
