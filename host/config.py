@@ -8,10 +8,14 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from protocol.config_reader import ConfigError, Reader, read_table
+from protocol.messages import StreamMode
 
 from .measurement import GIB_LIMIT, Calibration, StationPose
 
 TIMINGS = ("centre", "rising")
+# [host] stream: what the host asks the board to stream on connecting (SetStream)
+STREAMS = {"per_sweep": StreamMode.PER_SWEEP, "per_revolution": StreamMode.PER_REVOLUTION,
+           "per_pulse": StreamMode.PER_PULSE}
 MAX_STATIONS = 4              # sync codes carry a station id 0..3
 QUATERNION_TOLERANCE = 1e-3   # |norm − 1| allowed of a typed quaternion (it is normalised)
 
@@ -36,6 +40,15 @@ class HostConfig:
     # [[host.stations]]: each base station's surveyed pose in the room frame (and optionally its
     # calibration); empty: station 0 at the identity, the room frame being its frame.
     stations: tuple[StationConfig, ...] = ()
+    # What to ask the board to stream on connecting: "per_sweep", "per_revolution" or "per_pulse" (a
+    # Crossing per laser pulse, each a filter update: the lowest latency). None: `dualsweep track`
+    # asks for per_sweep, `dualsweep run` leaves the emulated board in its [board] stream.
+    stream: str | None = None
+
+    @property
+    def stream_mode(self) -> StreamMode | None:
+        """``stream`` as the SetStream value, None when not set."""
+        return None if self.stream is None else STREAMS[self.stream]
 
     @classmethod
     def from_table(cls, table: dict) -> HostConfig:
@@ -56,7 +69,8 @@ class HostConfig:
                      info_timeout_s=r.number("info_timeout_s", d.info_timeout_s, 0.0),
                      angle_noise_ticks=r.number("angle_noise_ticks", d.angle_noise_ticks, 1e-3),
                      calibration=_calibration(r.sub("calibration")) if r.has("calibration") else None,
-                     stations=read_stations(r) if r.has("stations") else ())
+                     stations=read_stations(r) if r.has("stations") else (),
+                     stream=r.choice("stream", None, tuple(STREAMS)) if r.has("stream") else None)
         for station in config.stations:
             if station.id == 0 and station.calibration is not None and config.calibration is not None:
                 raise ConfigError("host.calibration and host.stations (id 0) calibration both set station 0's "
@@ -74,6 +88,8 @@ class HostConfig:
             table["stations"] = [station.to_table() for station in self.stations]
         else:
             del table["stations"]
+        if self.stream is None:
+            del table["stream"]
         return table
 
     def station_calibration(self, station: int) -> Calibration | None:

@@ -11,6 +11,11 @@ their innovation likelihood; a sequential probability ratio test drops one only 
 is clear, hypotheses merge only once they coincide within their own uncertainty, a still track
 carries each P3P branch of its own angles, and ``ambiguous`` stays True while more than one lives.
 
+Per pulse: ``update_crossing`` takes one angle of one sensor at its own time, a scalar update of
+the same measurement model (the Crazyflie's sweep-angle one); a track still starts from a pair
+of whole sweeps (``update``), and is declared lost after as many rejected angles as
+``max_rejected`` whole sweeps hold.
+
 Several base stations: the state is in the room frame, and each sweep is predicted through the
 pose and calibration of the station that made it (``stations``, ``calibrations``; ``update``'s
 ``station``). A wrong P3P branch of one station's angles predicts another station's angles wrongly,
@@ -146,6 +151,8 @@ class PoseTracker:
         self._last_dt = 0.0
         self._history: dict[int, list] = {}
         self._second_diffs: list[float] = []
+        self._gated_crossings = 0   # consecutive gated single-crossing updates
+        self._lost = False          # update_crossing lost the track: the next start says REINITIALISED
 
     @property
     def initialised(self) -> bool:
@@ -161,7 +168,8 @@ class PoseTracker:
         """Forget the track (the next azimuth + elevation pair starts a new one)."""
         self._hyps = []
         self._last = {}
-        self._rejected = 0
+        self._rejected = self._gated_crossings = 0
+        self._lost = False
         self.last_used = {}
 
     def stations_used(self, time_s: float, window_s: float) -> tuple[int, ...]:
@@ -199,7 +207,11 @@ class PoseTracker:
             self._learn_noise((station, axis), z, t0)
 
         if not self._hyps:
-            return self._try_start(station, axis, t_ref)
+            est = self._try_start(station, axis, t_ref)
+            if est is not None and self._lost:
+                self._lost = False
+                est = _replace_flags(est, est.flags | TrackFlags.REINITIALISED)
+            return est
 
         flags = 0
         self._last_dt = max(t_ref - self._hyps[0].t, 0.0)
@@ -236,6 +248,61 @@ class PoseTracker:
         if axis == 1 and len(self.points) == 3 and len(self._hyps) < _MAX_HYPOTHESES:
             self._spawn_twins(station, t_ref)
         return self._estimate(max(t_ref, t_state), rms, flags)
+
+    def update_crossing(self, station: int, axis: int, sensor: int, angle: float,
+                        time_s: float) -> PoseEstimate | None:
+        """Feed one crossing: the measured ``angle`` (rad) of one ``sensor`` on rotor ``axis`` of
+        base station ``station`` at ``time_s`` (board clock, s) — one scalar EKF update, as the
+        Crazyflie's sweep-angle measurement model. Returns the pose, or None while no track exists
+        (a track starts from whole sweeps: ``update``)."""
+        if axis not in (0, 1):
+            raise ValueError(f"axis is {axis!r}; allowed 0 (azimuth) or 1 (elevation)")
+        if station not in self.stations:
+            raise ValueError(f"station is {station!r}; this tracker knows the poses of stations "
+                             f"{sorted(self.stations)}")
+        n = len(self.points)
+        if not (isinstance(sensor, int) and 0 <= sensor < n):
+            raise ValueError(f"sensor is {sensor!r}; allowed 0..{n - 1} for this {n}-sensor constellation")
+        angle, t = float(angle), float(time_s)
+        if not math.isfinite(angle) or not math.isfinite(t):
+            raise ValueError(f"crossing angle {angle!r} rad at {t!r} s: both must be finite")
+        if not self._hyps:
+            return None
+        flags = 0
+        self._last_dt = max(t - self._hyps[0].t, 0.0)
+        for h in self._hyps:
+            h.predict(t, self.q_scale * self.q_acc, self.q_scale * self.q_ang)
+        t_state = self._hyps[0].t   # later than t: a crossing older than the state (see update)
+        zl = [math.nan] * n
+        zl[sensor] = angle
+        dts = [t - t_state] * n
+        best = self._best_index()
+        # One angle cannot tell a reflection from the object starting to move: the second gated
+        # crossing in a row opens the process noise (update's "most sensors off at once").
+        escape = self._gated_crossings >= 1
+        results = [self._update_one(h, station, axis, zl, dts, [sensor], escape) for h in self._hyps]
+        accepted, gated, rms = results[best]
+        if gated:
+            flags |= TrackFlags.GATED_OUTLIER
+        if accepted:
+            self.last_used[station] = t
+            self._rejected = 0
+            self._gated_crossings = 0
+        else:
+            flags |= TrackFlags.COASTING
+            self._gated_crossings += 1
+            self._rejected += 1
+            if self._rejected >= self.max_rejected * n:
+                # Lost (as many rejected angles as max_rejected whole sweeps hold): the next
+                # azimuth + elevation pair of sweeps starts it again.
+                self._hyps = []
+                self._rejected = self._gated_crossings = 0
+                self._lost = True
+                return None
+        self._prune()
+        if axis == 1 and n == 3 and len(self._hyps) < _MAX_HYPOTHESES:
+            self._spawn_twins(station, t)
+        return self._estimate(max(t, t_state), rms, flags)
 
     # -- internals ---------------------------------------------------------------------------
 
@@ -323,12 +390,12 @@ class PoseTracker:
             self.noise_var = max(self.noise_var, sol.rms_residual ** 2 * n_res / (n_res - 6))
         return self._estimate(t_ref, sol.rms_residual, TrackFlags.INITIALISING)
 
-    def _update_one(self, h: Hypothesis, station, axis, z, dts, seen):
+    def _update_one(self, h: Hypothesis, station, axis, z, dts, seen, escape: bool = True):
         nu, H = h.measure(self._pts, seen, axis, self._models[station], dts, z, self._poses[station])
         HP = H @ h.P
         d2, ok = self._gate(nu, HP, H)
         is_best = h is self._hyps[self._reported]
-        if (len(ok) - sum(ok)) * 2 > len(ok) and is_best:
+        if escape and (len(ok) - sum(ok)) * 2 > len(ok) and is_best:
             # Most sensors off at once is not a reflection (those come one sensor at a time): the
             # object started to move (open the process noise fully), or, if it already was
             # open, the angle noise is larger than believed (raise it); then gate again.

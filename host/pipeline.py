@@ -12,6 +12,13 @@ Several base stations: each Sweep and BaseStationInfo names its station. The hos
 room frame of the stations' poses ``[[host.stations]]`` (none configured: station 0 at the
 identity, today's base frame); each station's calibration is its configured one, else its own
 broadcast, else the ideal model; a sweep of a station with no pose is dropped (one event).
+
+Per-pulse streaming (``[host] stream = "per_pulse"``, protocol v1.2): the board sends a SweepStart
+as each window opens and a Crossing as each sensor's pulse completes. Each Crossing is one angle of
+one sensor at its own time: once the tracker runs it is one filter update and one pose. Until then
+(and with ``filter = false``) the crossings of a window are gathered, per (station, sweep_index),
+into the Sweep the board would have sent (the widest complete pulse per sensor, as the firmware
+keeps), which goes the start-up path when the station's next window opens.
 """
 from __future__ import annotations
 
@@ -25,7 +32,9 @@ from enum import Enum
 import numpy as np
 
 import protocol
-from protocol import BaseStationInfo, Constellation, DecodeError, DeviceInfo, Nack, SetStream, Status, Sweep
+from protocol import (BaseStationInfo, Constellation, Crossing, DecodeError, DeviceInfo, Nack, PulseFlags, SensorPulse,
+                      SetStream, Status, StreamMode, Sweep, SweepStart)
+from protocol.messages import CROSSING_WIDTH_MAX
 from protocol.session import HostSession
 
 from .config import HostConfig
@@ -37,7 +46,9 @@ from .solvers import StationAngles, solve_pose, solve_pose_stations
 # restarts with the angle noise of the new resolution. Jitter and crystal error are ~1e-5.
 PERIOD_CHANGE = 0.01
 DEFAULT_TIMER_CLOCK_HZ = 72_000_000  # the LPC1313 at 72 MHz with PR = 0: assumed only with a warning
-MAX_HELD_SWEEPS = 1024               # sweeps kept per device while waiting for DeviceInfo
+MAX_HELD_SWEEPS = 1024               # sweeps (per pulse: SweepStarts and Crossings) kept per device while waiting for DeviceInfo
+WINDOWS_KEPT = 2                     # per station: the open window and the one before (its NO_FALL crossings)
+_SEEN, _NO_FALL, _MULTIPLE = int(PulseFlags.SEEN), int(PulseFlags.NO_FALL), int(PulseFlags.MULTIPLE)
 POSE_RATE_WINDOW_S = 2.0
 
 
@@ -54,9 +65,9 @@ class PoseOutput:
     """One pose of one tracked object, as the outputs write it."""
 
     object_id: int      # the board's device id
-    time_s: float       # board time the pose is for (the tracker's: that sweep's last sensor crossing), s
-    arrival_s: float    # when the bytes completing that sweep reached the host
-    seq: int            # the Sweep frame's sequence number
+    time_s: float       # board time the pose is for (the tracker's: that sweep's last sensor crossing, or the crossing's), s
+    arrival_s: float    # when the bytes completing that sweep (or carrying that crossing) reached the host
+    seq: int            # the Sweep (or Crossing) frame's sequence number
     sweep_index: int
     axis: int           # the axis of that sweep (protocol.Axis)
     estimate: PoseEstimate
@@ -64,6 +75,7 @@ class PoseOutput:
     calibrated: bool = False     # solved with the calibration (broadcast or configured) of every station it used
     station: int = 0             # the base station of that sweep
     stations: tuple[int, ...] = (0,)  # the stations whose sweeps the estimate used in the last 2 revolution cycles
+    sensor: int | None = None    # per pulse: the sensor whose single crossing gave this pose; None: a whole sweep's
 
 
 class EventLevel(enum.StrEnum):
@@ -116,6 +128,11 @@ class PipelineStats:
     sweeps_used: int = 0             # ... of them given to a tracker
     sweeps_held: int = 0             # waiting for DeviceInfo right now
     sweeps_dropped: int = 0          # unusable: mismatch, unknown device, bad period, waiting overflow
+    sweep_starts: int = 0            # per pulse: SweepStart messages decoded
+    crossings: int = 0               # per pulse: Crossing messages decoded
+    crossings_used: int = 0          # ... of them given to the tracker one by one
+    crossings_gathered: int = 0      # ... gathered into a sweep for the tracker's start-up (or filter = false)
+    crossings_dropped: int = 0       # unusable: no SweepStart, unknown sensor, no falling edge (centre timing)
     poses: int = 0
     sensor_count_mismatches: int = 0  # sweeps dropped because their sensor count differs from the constellation
     unknown_devices: int = 0         # frames from a device id with no constellation
@@ -146,7 +163,11 @@ class _Device:
         self.first_arrival_s = arrival_s
         self.info: DeviceInfo | None = None
         self.assumed_clock = False          # no DeviceInfo came: running on the default tick rate
-        self.held: collections.deque[tuple[Sweep, float]] = collections.deque()
+        self.held: collections.deque[tuple[Sweep | SweepStart | Crossing, float]] = collections.deque()
+        # per pulse: each station's recent windows by sweep_index & 0xFFFF, and the crossings gathered
+        # into sweeps while the tracker is not running: (station, index16) -> [SweepStart, pulses]
+        self.windows: dict[int, dict[int, SweepStart]] = {}
+        self.gathering: dict[tuple[int, int], list] = {}
         self.tracker = None
         self.period_ticks = 0                # the rotor period the tracker's angle noise was set from
         self.periods: dict[int, int] = {}    # per station: its rotor period since the tracker started
@@ -228,8 +249,16 @@ class HostPipeline:
         self.stats.link_resets += 1
 
     def connect(self, arrival_s: float, stream: SetStream | None = None) -> bytes:
-        """The bytes to send on connecting to a board: GetInfo, then ``stream`` if given."""
+        """The bytes to send on connecting to a board: GetInfo, then ``stream`` if given, else the
+        SetStream of ``[host] stream`` if the config asks for one."""
+        if stream is None:
+            stream = self.stream_request()
         return self.session.connect(arrival_s, stream=stream)
+
+    def stream_request(self, default: StreamMode | None = None) -> SetStream | None:
+        """The SetStream of ``[host] stream`` (Status every second), else of ``default``; None if neither."""
+        mode = self.config.stream_mode if self.config.stream_mode is not None else default
+        return None if mode is None else SetStream(mode, 1000)
 
     def outgoing(self) -> bytes:
         """Command bytes the pipeline wants sent to the board (GetInfo for boards that sent none); clears them."""
@@ -323,16 +352,25 @@ class HostPipeline:
         answered = self.session.receive(msg)
         if dev.constellation is None:
             self.stats.unknown_devices += 1
+            if isinstance(msg, (Sweep, SweepStart)):
+                self.stats.sweeps += isinstance(msg, Sweep)
+                self.stats.sweep_starts += isinstance(msg, SweepStart)
+                self.stats.sweeps_dropped += 1
+            elif isinstance(msg, Crossing):
+                self.stats.crossings += 1
+                self.stats.crossings_dropped += 1
+            return
+        if isinstance(msg, (Sweep, SweepStart, Crossing)):
             if isinstance(msg, Sweep):
                 self.stats.sweeps += 1
-                self.stats.sweeps_dropped += 1
-            return
-        if isinstance(msg, Sweep):
-            self.stats.sweeps += 1
+            elif isinstance(msg, SweepStart):
+                self.stats.sweep_starts += 1
+            else:
+                self.stats.crossings += 1
             if dev.info is None:  # keep asking, also once the default clock is assumed: the real one matters
                 self._outgoing += self.session.request_info(dev.id, self._now)
             if dev.ready:
-                self._sweep(dev, msg, self._now, out)
+                self._timed(dev, msg, self._now, out)
             else:
                 self._hold(dev, msg)
         elif isinstance(msg, DeviceInfo):
@@ -348,19 +386,32 @@ class HostPipeline:
             self._event(EventLevel.WARNING, EventCode.NACK, dev.id,
                         f"device {dev.id} refused {what}: {_nack_reason(msg.reason)}")
 
-    def _hold(self, dev: _Device, sweep: Sweep) -> None:
+    def _hold(self, dev: _Device, msg: Sweep | SweepStart | Crossing) -> None:
         if len(dev.held) >= MAX_HELD_SWEEPS:
-            dev.held.popleft()
-            self.stats.sweeps_dropped += 1
+            dropped, _ = dev.held.popleft()
+            if isinstance(dropped, Crossing):
+                self.stats.crossings_dropped += 1
+            else:
+                self.stats.sweeps_dropped += 1
         else:
             self.stats.sweeps_held += 1
-        dev.held.append((sweep, self._now))
+        dev.held.append((msg, self._now))
 
     def _release(self, dev: _Device, out: list[PoseOutput]) -> None:
         held, dev.held = dev.held, collections.deque()
         self.stats.sweeps_held -= len(held)
-        for sweep, arrival_s in held:
-            self._sweep(dev, sweep, arrival_s, out)
+        for msg, arrival_s in held:
+            self._timed(dev, msg, arrival_s, out)
+
+    def _timed(self, dev: _Device, msg: Sweep | SweepStart | Crossing, arrival_s: float,
+               out: list[PoseOutput]) -> None:
+        """A message that needs the board's clock, once it is known."""
+        if isinstance(msg, Sweep):
+            self._sweep(dev, msg, arrival_s, out)
+        elif isinstance(msg, SweepStart):
+            self._sweep_start(dev, msg, arrival_s, out)
+        else:
+            self._crossing(dev, msg, arrival_s, out)
 
     def _check_info_timeouts(self, out: list[PoseOutput]) -> None:
         for dev in self.devices.values():
@@ -451,6 +502,7 @@ class HostPipeline:
         dev.tracker = None
         dev.last_sync_tick = None
         dev.last_sync = {}
+        dev.gathering = {}
         self.stats.board_resets += 1
         self._event(EventLevel.WARNING, EventCode.TRACKER_RESTART, dev.id,
                     f"device {dev.id}: tracker restarted because {why}; further restarts are only counted",
@@ -468,7 +520,12 @@ class HostPipeline:
                             f"{constellation.name!r} has {constellation.size}: its sweeps are dropped; give a "
                             f"constellation with {len(sweep.pulses)} sensors (--constellation)")
             return
-        station = sweep.base_station
+        if self._window_opens(dev, sweep.base_station, sweep.sync_tick, sweep.period_ticks):
+            self._use_sweep(dev, sweep, arrival_s, out)
+
+    def _window_opens(self, dev: _Device, station: int, sync_tick: int, period_ticks: int) -> bool:
+        """A sweep window of ``station`` (a Sweep, or per pulse its SweepStart): False if it cannot be used;
+        restarts the tracker if board time went back or the rotor period changed."""
         self.stats.sweeps_by_station[station] = self.stats.sweeps_by_station.get(station, 0) + 1
         if station not in self.stations:
             self.stats.sweeps_dropped += 1
@@ -477,31 +534,40 @@ class HostPipeline:
                         f"(it knows {', '.join(f'station {k}' for k in sorted(self.stations))}); "
                         f"add [[host.stations]] or run dualsweep calibrate",
                         once_key=("station", dev.id, station))
-            return
-        if sweep.period_ticks <= 0:
+            return False
+        if period_ticks <= 0:
             self.stats.sweeps_dropped += 1
             self._event(EventLevel.WARNING, EventCode.SWEEP_DROPPED, dev.id,
-                        f"device {dev.id}: dropped sweeps with a rotor period of {sweep.period_ticks} ticks",
+                        f"device {dev.id}: dropped sweeps with a rotor period of {period_ticks} ticks",
                         once_key=("sweep", dev.id, False))
-            return
+            return False
         # Per station: sweeps of free-running stations may reach the host out of sync-time order
         # between stations, and their rotors may turn at other rates; one station: today's checks.
         last_sync = dev.last_sync_tick if self._one_station else dev.last_sync.get(station)
-        if last_sync is not None and sweep.sync_tick < last_sync:
-            self._restart(dev, f"board time went back from tick {last_sync} to {sweep.sync_tick} "
+        if last_sync is not None and sync_tick < last_sync:
+            self._restart(dev, f"board time went back from tick {last_sync} to {sync_tick} "
                                f"(a board reset?)")
-        dev.last_sync_tick = sweep.sync_tick
-        dev.last_sync[station] = sweep.sync_tick
+        dev.last_sync_tick = sync_tick
+        dev.last_sync[station] = sync_tick
         period = dev.period_ticks if self._one_station else dev.periods.get(station, 0)
-        if dev.tracker is not None and period and abs(sweep.period_ticks - period) > PERIOD_CHANGE * period:
-            self._restart(dev, f"its rotor period changed from {period} to {sweep.period_ticks} ticks "
+        if dev.tracker is not None and period and abs(period_ticks - period) > PERIOD_CHANGE * period:
+            self._restart(dev, f"its rotor period changed from {period} to {period_ticks} ticks "
                                f"(the angle noise in radians follows it)")
-        tick_hz = dev.tick_hz
+        self._ensure_tracker(dev, station, period_ticks)
+        return True
+
+    def _ensure_tracker(self, dev: _Device, station: int, period_ticks: int) -> None:
         if dev.tracker is None:
-            dev.tracker = self._new_tracker(constellation, dev, sweep.period_ticks, tick_hz)
-            dev.period_ticks = sweep.period_ticks
+            dev.tracker = self._new_tracker(dev.constellation, dev, period_ticks, dev.tick_hz)
+            dev.period_ticks = period_ticks
             dev.periods = {}
-        dev.periods.setdefault(station, sweep.period_ticks)
+        dev.periods.setdefault(station, period_ticks)
+
+    def _use_sweep(self, dev: _Device, sweep: Sweep, arrival_s: float, out: list[PoseOutput]) -> None:
+        """One sweep to the tracker (its window's checks passed), and its pose to ``out``."""
+        station = sweep.base_station
+        self._ensure_tracker(dev, station, sweep.period_ticks)
+        tick_hz = dev.tick_hz
         try:
             timing = self.config.timing
             angles = sweep_angles(sweep, timing=timing)
@@ -528,6 +594,97 @@ class HostPipeline:
                                   all(k in dev.calibrations for k in used), station, used))
             self.stats.poses += 1
             self.stats.last_residual = float(estimate.rms_residual)
+
+    # -- per pulse -----------------------------------------------------------------------------------
+    def _sweep_start(self, dev: _Device, start: SweepStart, arrival_s: float, out: list[PoseOutput]) -> None:
+        station = start.base_station
+        # The station's previous window has closed (all its crossings are in): a sweep gathered from it
+        # goes to the start-up path first, before this window's checks move the station's clock on.
+        for key in [k for k in dev.gathering if k[0] == station]:
+            self._flush_gathered(dev, key, arrival_s, out)
+        if not self._window_opens(dev, station, start.sync_tick, start.period_ticks):
+            return
+        windows = dev.windows.setdefault(station, {})
+        windows[start.sweep_index & 0xFFFF] = start
+        while len(windows) > WINDOWS_KEPT:
+            del windows[next(iter(windows))]
+
+    def _crossing(self, dev: _Device, crossing: Crossing, arrival_s: float, out: list[PoseOutput]) -> None:
+        station, index = crossing.base_station, crossing.sweep_index & 0xFFFF
+        start = dev.windows.get(station, {}).get(index)
+        if start is None or start.axis != crossing.axis:
+            self.stats.crossings_dropped += 1
+            self._event(EventLevel.WARNING, EventCode.SWEEP_DROPPED, dev.id,
+                        f"device {dev.id}: dropped crossings whose SweepStart did not arrive (station {station}, "
+                        f"sweep_index low bits {index}, axis {crossing.axis}); further ones are only counted",
+                        once_key=("crossing", dev.id))
+            return
+        n = dev.constellation.size
+        if crossing.sensor >= n or (dev.info is not None and dev.info.sensor_count != n):
+            self.stats.crossings_dropped += 1
+            self.stats.sensor_count_mismatches += 1
+            self._event(EventLevel.ERROR, EventCode.SENSOR_COUNT_MISMATCH, dev.id,
+                        f"device {dev.id} sends crossings of sensor {crossing.sensor} but constellation "
+                        f"{dev.constellation.name!r} has sensors 0..{n - 1}: they are dropped; give a "
+                        f"constellation with the board's sensors (--constellation)",
+                        once_key=("mismatch", dev.id, "crossing"))
+            return
+        tracker = dev.tracker
+        if not isinstance(tracker, PoseTracker) or not tracker.initialised:
+            self._gather(dev, start, crossing)
+            return
+        ticks = crossing_ticks(crossing, timing=self.config.timing)
+        if ticks is None:
+            self.stats.crossings_dropped += 1
+            return
+        tick_hz = dev.tick_hz
+        try:
+            estimate = tracker.update_crossing(station, crossing.axis, crossing.sensor,
+                                               2.0 * math.pi * ticks / start.period_ticks,
+                                               (start.sync_tick + ticks) / tick_hz)
+        except (ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
+            self.stats.solver_errors += 1
+            self._event(EventLevel.WARNING, EventCode.SOLVER_ERROR, dev.id,
+                        f"device {dev.id}: a crossing of sweep {start.sweep_index} could not be used: {exc}; "
+                        f"further ones are only counted", once_key=("solver", dev.id))
+            return
+        self.stats.crossings_used += 1
+        if estimate is None:    # the track was lost: the next windows' crossings are gathered again
+            return
+        used = (0,) if self._one_station else tracker.stations_used(
+            estimate.time_s, 2.0 * self._cycle_s(dev.period_ticks, tick_hz))
+        out.append(PoseOutput(dev.id, estimate.time_s, arrival_s, crossing.seq, start.sweep_index, crossing.axis,
+                              estimate, tuple(i == crossing.sensor for i in range(n)),
+                              all(k in dev.calibrations for k in used), station, used, crossing.sensor))
+        self.stats.poses += 1
+        self.stats.last_residual = float(estimate.rms_residual)
+
+    def _gather(self, dev: _Device, start: SweepStart, crossing: Crossing) -> None:
+        """Keep the crossing in its window's sweep: per sensor the widest complete pulse, as the firmware's."""
+        self.stats.crossings_gathered += 1
+        key = (start.base_station, start.sweep_index & 0xFFFF)
+        entry = dev.gathering.get(key)
+        if entry is None or entry[0] is not start:
+            entry = dev.gathering[key] = [start, [None] * dev.constellation.size, [0] * dev.constellation.size]
+        _, pulses, counts = entry
+        s = crossing.sensor
+        complete = not crossing.flags & _NO_FALL
+        fall = crossing.rise + crossing.width if complete else 0
+        width = crossing.width if complete else -1
+        counts[s] += 1
+        best = pulses[s]
+        if best is None or width > (best.fall - best.rise if not best.flags & _NO_FALL else -1):
+            pulses[s] = SensorPulse(crossing.rise, fall, crossing.flags & ~_MULTIPLE)
+        if counts[s] > 1:
+            p = pulses[s]
+            pulses[s] = SensorPulse(p.rise, p.fall, p.flags | _MULTIPLE)
+
+    def _flush_gathered(self, dev: _Device, key: tuple[int, int], arrival_s: float, out: list[PoseOutput]) -> None:
+        start, pulses, _ = dev.gathering.pop(key)
+        sweep = Sweep(start.axis, start.sweep_index, start.sync_tick, start.period_ticks,
+                      tuple(p if p is not None else SensorPulse(0, 0, 0) for p in pulses),
+                      base_station=start.base_station, seq=start.seq, device=dev.id)
+        self._use_sweep(dev, sweep, arrival_s, out)
 
     def _update_rate(self, out: list[PoseOutput]) -> None:
         recent = self._recent_poses
@@ -599,6 +756,18 @@ class RevolutionSolver:
         return PoseEstimate(time_s, sol.position, sol.rotation, sol.quaternion, unknown, unknown,
                             covariance, sol.rms_residual, sol.ambiguous,
                             int(TrackFlags.AMBIGUOUS) if sol.ambiguous else 0)
+
+
+def crossing_ticks(crossing: Crossing, *, timing: str = "centre") -> float | None:
+    """The crossing's time in ticks after its window's sync reference, as measurement.sweep_ticks takes a
+    pulse's; None where not usable (not SEEN; centre timing without a falling edge or with a saturated width)."""
+    if not crossing.flags & _SEEN:
+        return None
+    if timing == "rising":
+        return float(crossing.rise)
+    if crossing.flags & _NO_FALL or crossing.width >= CROSSING_WIDTH_MAX:
+        return None     # no centre: a rising edge would be biased by half a pulse width (sweep_ticks)
+    return crossing.rise + 0.5 * crossing.width
 
 
 def _mm(vector) -> str:

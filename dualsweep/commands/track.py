@@ -151,8 +151,8 @@ class _Session:
             self.console.say(f"connected: {detail}")
             self.last_rx_mono = time.monotonic()
             self.warned_no_data = False
-            # a board may be left in any stream mode by an earlier session: ask for the default one
-            self.send(self.pipeline.connect(time_ns / 1e9, protocol.SetStream(StreamMode.PER_SWEEP, 1000)))
+            # a board may be left in any stream mode by an earlier session: ask for [host] stream's, else the default
+            self.send(self.pipeline.connect(time_ns / 1e9, self.pipeline.stream_request(StreamMode.PER_SWEEP)))
         elif event == LinkEventKind.DISCONNECTED:
             self.console.say(f"disconnected: {detail}; waiting for the device to come back")
         elif event == LinkEventKind.OPEN_FAILED:
