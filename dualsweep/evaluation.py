@@ -34,12 +34,13 @@ class PoseRecord:
     range_m: float           # from the base station whose sweep gave the pose
     ambiguous: bool
     flags: int
-    latency_s: float         # first sensor crossing of the sweep → its bytes at the host
+    latency_s: float         # first sensor crossing of the sweep (per pulse: the pose's crossing) → its bytes at the host
     seen: tuple[bool, ...] = ()  # per sensor: it saw the laser in that sweep
     rms_residual: float = math.nan  # the host's angle residual for this pose, rad
     calibrated: bool = False        # the host solved it with the base station's calibration
     station: int = 0                # the base station whose sweep gave the pose
     stations: tuple[int, ...] = (0,)  # the stations whose sweeps the estimate used
+    sensor: int | None = None         # per pulse: the sensor whose crossing gave the pose (None: a whole sweep)
 
 
 STAGES = ("sweep_wait", "firmware", "uart", "usb_bridge")
@@ -97,6 +98,8 @@ class Evaluator:
         # (object, station id, axis) → sorted ps: with several stations a pose is matched to the
         # crossings of its own sweep's station only
         self._crossings: dict[tuple[int, int, int], list[int]] = defaultdict(list)
+        # (object, station id, axis, sensor) → sorted ps: a per-pulse pose is one sensor's crossing
+        self._sensor_crossings: dict[tuple[int, int, int, int], list[int]] = defaultdict(list)
         self._station_position = {bs.station_id: np.array(bs.position_m) for bs in world.config.base_stations}
         self._frames: list[dict[int, object]] = [{} for _ in boards]  # per board: seq → FrameTrace
         self.latencies = Quantiles()   # per laser crossing: crossing → its Sweep's bytes at the host
@@ -115,10 +118,11 @@ class Evaluator:
         newest = None
         for c in crossings:
             self._crossings[(c.object_id, c.station, c.axis)].append(c.time_ps)
+            self._sensor_crossings[(c.object_id, c.station, c.axis, c.sensor)].append(c.time_ps)
             newest = c.time_ps
         if newest is not None:
             horizon = newest - KEEP_PAST_PS
-            for times in self._crossings.values():
+            for times in (*self._crossings.values(), *self._sensor_crossings.values()):
                 if times and times[0] < horizon:
                     del times[:bisect.bisect_left(times, horizon)]
 
@@ -146,9 +150,19 @@ class Evaluator:
         # revolution around the estimate's time holds them and no other sweep's.
         window = self.world.rotor_period_ps // 8
         station = output.station
-        times = self._crossings[(output.object_id, station, output.axis)]
-        first = bisect.bisect_left(times, t_ps - window)
-        last = bisect.bisect_right(times, t_ps + window)
+        sensor = getattr(output, "sensor", None)
+        if sensor is None:
+            times = self._crossings[(output.object_id, station, output.axis)]
+            first = bisect.bisect_left(times, t_ps - window)
+            last = bisect.bisect_right(times, t_ps + window)
+        else:
+            # A per-pulse pose is as of its own crossing (to the tick): that sensor's nearest, and only it.
+            times = self._sensor_crossings[(output.object_id, station, output.axis, sensor)]
+            first = bisect.bisect_left(times, t_ps - window)
+            last = bisect.bisect_right(times, t_ps + window)
+            if first < last:
+                first = min(range(first, last), key=lambda k: abs(times[k] - t_ps))
+                last = first + 1
         # Up to the bytes reaching the host: emulated, so reproducible; the host's own (wall-clock)
         # processing is kept apart in host_seconds.
         latency = (arrival_ps - times[first]) * 1e-12 if first < last else math.nan
@@ -156,9 +170,12 @@ class Evaluator:
         for crossing_ps in times[first:last]:
             self.latencies.add((arrival_ps - crossing_ps) * 1e-12)
             self.recent_latencies.append((arrival_ps - crossing_ps) * 1e-12)
-            if frame is not None and frame.window_close_ps is not None:
-                for name, begin, end in (("sweep_wait", crossing_ps, frame.window_close_ps),
-                                         ("firmware", frame.window_close_ps, frame.queued_ps),
+            if frame is not None and (frame.window_close_ps is not None or sensor is not None):
+                # a Crossing frame waits for no window: from the crossing on it is the firmware's
+                # (the pulse's second half, the capture, the main loop's pass that builds the frame)
+                close = frame.window_close_ps if frame.window_close_ps is not None else crossing_ps
+                for name, begin, end in (("sweep_wait", crossing_ps, close),
+                                         ("firmware", close, frame.queued_ps),
                                          ("uart", frame.queued_ps, frame.last_byte_end_ps),
                                          ("usb_bridge", frame.last_byte_end_ps, frame.delivered_ps)):
                     self.stages[name].add((end - begin) * 1e-12)
@@ -171,7 +188,7 @@ class Evaluator:
             range_m=float(np.linalg.norm(p_true - self._station_position.get(station, np.zeros(3)))),
             ambiguous=bool(est.ambiguous), flags=int(est.flags),
             latency_s=latency, seen=tuple(output.seen), rms_residual=float(est.rms_residual),
-            calibrated=bool(output.calibrated), station=station, stations=tuple(output.stations))
+            calibrated=bool(output.calibrated), station=station, stations=tuple(output.stations), sensor=sensor)
         if self.records is not None:
             self.records.append(record)
         self.plot_sample.add(record)
