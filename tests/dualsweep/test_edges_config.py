@@ -59,7 +59,7 @@ def test_edges_rejects_bad_input(tmp_path, capsys):
 
 def test_config_prints_a_rig_that_loads(tmp_path, capsys):
     assert main(["config", "--list"]) == 0
-    assert capsys.readouterr().out.split() == ["four-stations", "ideal", "paper", "two-stations"]
+    assert capsys.readouterr().out.split() == ["four-stations", "ideal", "low-latency", "paper", "two-stations"]
     assert main(["config", "--preset", "paper"]) == 0
     path = tmp_path / "rig.toml"
     path.write_text(capsys.readouterr().out)

@@ -76,7 +76,7 @@ def test_a_huge_grid_is_refused_before_any_rig_is_built():
     ({"figures": ["position_rmse_m", "speed"]}, "must be a list of distinct names from"),
     ({"figures": []}, "must be a list of distinct names from"),
     ({"repeats": 3}, "top level: unknown key 'repeats'"),
-    ({"base": {"preset": "fast"}}, "base.preset = 'fast': must be one of 'four-stations', 'ideal', 'paper', 'two-stations'"),
+    ({"base": {"preset": "fast"}}, "base.preset = 'fast': must be one of 'four-stations', 'ideal', 'low-latency', 'paper', 'two-stations'"),
     ({"base": {}}, "give exactly one of preset = NAME or config = FILE"),
     ({"base": {"config": "missing.toml"}}, "cannot read"),
 ])
