@@ -34,6 +34,11 @@ class HostConfig:
     # 72 MHz and 15 Hz, 400 x 1.309 urad). Too small and good angles are gated as outliers; too
     # large and the filter smooths less.
     angle_noise_ticks: float = 400.0
+    # The share (0 to 0.99) of that noise's variance common to every sensor of one sweep: the rotor's
+    # own angle error (wobble, speed ripple), which all sensors crossed within a few milliseconds
+    # share. Per-pulse updates model it as one error per sweep, so that a single angle does not pull
+    # the pose by it; per-sweep updates do not use it.
+    angle_noise_common: float = 0.0
     # [host.calibration]: the base station's calibration, for one that does not broadcast it (or to
     # override what it broadcasts); None: the broadcast's, and the ideal model until it arrives.
     calibration: Calibration | None = None
@@ -68,6 +73,7 @@ class HostConfig:
                      gate_sigma=r.number("gate_sigma", d.gate_sigma, 1.0),
                      info_timeout_s=r.number("info_timeout_s", d.info_timeout_s, 0.0),
                      angle_noise_ticks=r.number("angle_noise_ticks", d.angle_noise_ticks, 1e-3),
+                     angle_noise_common=r.number("angle_noise_common", d.angle_noise_common, 0.0, 0.99),
                      calibration=_calibration(r.sub("calibration")) if r.has("calibration") else None,
                      stations=read_stations(r) if r.has("stations") else (),
                      stream=r.choice("stream", None, tuple(STREAMS)) if r.has("stream") else None)

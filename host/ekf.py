@@ -22,12 +22,15 @@ class Hypothesis:
     The nominal state is kept in floats (p, v, w 3-tuples, R a row-major 9-tuple): numpy's
     per-call overhead on 3-vectors would cost more than the arithmetic."""
 
-    __slots__ = ("p", "v", "R", "w", "P", "t", "score", "age")
+    __slots__ = ("p", "v", "R", "w", "P", "t", "score", "age", "b", "Pxb", "Pbb")
 
     def __init__(self, R, p, P, t):
         self.p, self.v = tuple(np.asarray(p, float).tolist()), (0.0, 0.0, 0.0)
         self.R, self.w = tuple(np.asarray(R, float).ravel().tolist()), (0.0, 0.0, 0.0)
         self.P, self.t, self.score, self.age = P, t, 0.0, 0
+        # Per-crossing updates: the angle error common to the current sweep (the rotor's), its
+        # estimate b, its covariance with the state Pxb (12,) and its variance Pbb (host/filter.py).
+        self.b, self.Pxb, self.Pbb = 0.0, np.zeros(12), 0.0
 
     def predict(self, t: float, q_acc: float, q_ang: float) -> None:
         """Move the state and its covariance to time t under the constant-velocity model."""
@@ -39,6 +42,7 @@ class Hypothesis:
         self.R = scalar.matmul3(scalar.rotation_from_vector(wx * dt, wy * dt, wz * dt), self.R)
         F = EYE12 + dt * _RATE_TO_VALUE
         P = F @ self.P @ F.T
+        self.Pxb = F @ self.Pxb   # the sweep's angle error is constant: only the state moves
         P.ravel()[_Q_INDEX] += _q_values(dt, q_acc, q_ang)
         self.P = P
         self.t = t

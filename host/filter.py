@@ -49,6 +49,7 @@ _SPAWN_D2 = 9.0              # a branch nearer than 3 sd to a hypothesis is alre
 _SPAWN_SPEED = 0.05          # m/s (and ω × radius): below it, still: motion barely tells the branches apart
 _MERGE_AGE = 30              # sweeps (1 s) before hypotheses may merge: until then P holds the start's spread
 _OTHERS_DECIDE_S = 1.0       # another station's angles used this recently decide the branch: no twins
+_EYE13 = np.eye(13)
 
 
 class TrackFlags(IntFlag):
@@ -96,7 +97,9 @@ class PoseTracker:
     hypothesis is dropped once e¹⁵ ≈ 3·10⁶ times less likely than the best); initial: an optional
     known starting pose (R, p) that decides the P3P ambiguity; stations: each base station's pose
     in the room frame by station id (default: station 0 at the identity, the room being its frame);
-    calibrations: each station's calibration by id (``calibration`` is station 0's).
+    calibrations: each station's calibration by id (``calibration`` is station 0's); common_share:
+    the share of the angle noise variance common to all sensors of one sweep (the rotor's wobble
+    and speed ripple), which ``update_crossing`` models as one error per sweep (``update`` does not).
     """
 
     def __init__(self, constellation, *, calibration: Calibration | None = None,
@@ -105,7 +108,7 @@ class PoseTracker:
                  gate: float = 5.0, max_rejected: int = 4,
                  max_pair_gap_s: float = 0.1, prune_score: float = 30.0, initial=None,
                  adaptive_noise: bool = False, stations: dict[int, StationPose] | None = None,
-                 calibrations: dict[int, Calibration] | None = None):
+                 calibrations: dict[int, Calibration] | None = None, common_share: float = 0.0):
         self.points, self.normals = constellation_arrays(constellation)
         self.constellation = constellation
         self._length = float(np.max(np.linalg.norm(self.points - self.points.mean(axis=0), axis=1)))
@@ -135,6 +138,9 @@ class PoseTracker:
         if not 0 < quiet_ratio <= 1:
             raise ValueError(f"PoseTracker quiet_ratio is {quiet_ratio!r}; must be in (0, 1]")
         self.quiet_ratio = float(quiet_ratio)
+        if not (isinstance(common_share, (int, float)) and 0.0 <= common_share < 1.0):
+            raise ValueError(f"PoseTracker common_share is {common_share!r}; must be in [0, 1)")
+        self.common_share = float(common_share)
         self.q_scale = 1.0
         self._nis = 1.0
         self.gate2 = float(gate) ** 2
@@ -152,6 +158,8 @@ class PoseTracker:
         self._history: dict[int, list] = {}
         self._second_diffs: list[float] = []
         self._gated_crossings = 0   # consecutive gated single-crossing updates
+        self._sweep_nis: list[float] = []   # update_crossing: the current sweep's normalised innovations ...
+        self._sweep_key = None              # ... and its (station, axis)
         self._lost = False          # update_crossing lost the track: the next start says REINITIALISED
 
     @property
@@ -280,7 +288,15 @@ class PoseTracker:
         # One angle cannot tell a reflection from the object starting to move: the second gated
         # crossing in a row opens the process noise (update's "most sensors off at once").
         escape = self._gated_crossings >= 1
-        results = [self._update_one(h, station, axis, zl, dts, [sensor], escape) for h in self._hyps]
+        # The process noise follows the mean NIS of a whole sweep, as with update: one angle's χ²(1)
+        # is too noisy a test, and the decay per update would run n times faster.
+        if (station, axis) != self._sweep_key or len(self._sweep_nis) >= n:
+            if self._sweep_nis:
+                self._adapt(sum(self._sweep_nis) / len(self._sweep_nis), None, None, None)
+            self._sweep_nis, self._sweep_key = [], (station, axis)
+            for h in self._hyps:   # a new sweep: a new draw of the rotor's common angle error
+                h.b, h.Pxb, h.Pbb = 0.0, np.zeros(12), self.common_share * self.noise_var
+        results = [self._update_crossing_one(h, station, axis, zl, dts, sensor, escape) for h in self._hyps]
         accepted, gated, rms = results[best]
         if gated:
             flags |= TrackFlags.GATED_OUTLIER
@@ -390,12 +406,12 @@ class PoseTracker:
             self.noise_var = max(self.noise_var, sol.rms_residual ** 2 * n_res / (n_res - 6))
         return self._estimate(t_ref, sol.rms_residual, TrackFlags.INITIALISING)
 
-    def _update_one(self, h: Hypothesis, station, axis, z, dts, seen, escape: bool = True):
+    def _update_one(self, h: Hypothesis, station, axis, z, dts, seen):
         nu, H = h.measure(self._pts, seen, axis, self._models[station], dts, z, self._poses[station])
         HP = H @ h.P
         d2, ok = self._gate(nu, HP, H)
         is_best = h is self._hyps[self._reported]
-        if escape and (len(ok) - sum(ok)) * 2 > len(ok) and is_best:
+        if (len(ok) - sum(ok)) * 2 > len(ok) and is_best:
             # Most sensors off at once is not a reflection (those come one sensor at a time): the
             # object started to move (open the process noise fully), or, if it already was
             # open, the angle noise is larger than believed (raise it); then gate again.
@@ -437,6 +453,58 @@ class PoseTracker:
         if is_best:
             self._adapt(sum(d for d, o in zip(d2, ok) if o) / n_ok, post, H, h.P)
         return True, gated, math.sqrt(float(post @ post) / len(post))
+
+    def _update_crossing_one(self, h: Hypothesis, station, axis, z, dts, sensor, escape):
+        """One angle into one hypothesis, with the sweep's common angle error b as a 13th state:
+        z = h(x) + b + v, Var b = common_share · σ², Var v = (1 − common_share) · σ². Over a whole
+        sweep this is the batch update with the sweep's correlated noise, and no single angle
+        drags the weakly observed range with the rotor's error all sensors share."""
+        nu, H = h.measure(self._pts, [sensor], axis, self._models[station], dts, z, self._poses[station])
+        var_w = (1.0 - self.common_share) * self.noise_var
+        is_best = h is self._hyps[self._reported]
+        Hr = H[0]
+        for attempt in (0, 1):
+            innovation = float(nu[0]) - h.b
+            PH = h.P @ Hr + h.Pxb                 # P Hᵀ + Pxb: the state's covariance with this angle
+            HPb = float(Hr @ h.Pxb) + h.Pbb       # ... and the bias'
+            S = float(Hr @ PH) + HPb + var_w
+            d2 = innovation * innovation / S
+            if d2 <= self.gate2 or attempt or not (escape and is_best):
+                break
+            # the second angle in a row off: the object started to move (update's escape)
+            if self.q_scale < 1.0:
+                self.q_scale = 1.0
+                h.P = h.P + process_noise(self._last_dt, self.q_acc, self.q_ang)
+            elif self.adaptive_noise:
+                self.noise_var = min(self.noise_var * 9.0, _MAX_NOISE_VAR)
+                var_w = (1.0 - self.common_share) * self.noise_var
+            else:
+                break
+        h.age += 1
+        scored = len(self._hyps) > 1
+        if d2 > self.gate2:
+            if scored:
+                h.score += self.gate2
+            return False, True, float("nan")
+        if scored:
+            h.score += d2 + math.log(S) - math.log(var_w)
+        K = np.append(PH, HPb) / S                # the gain of (x, b)
+        dx = K * innovation
+        h.inject(dx[:12])
+        h.b += float(dx[12])
+        # Joseph form over the augmented (x, b): (I − K Hₐ) Pₐ (I − K Hₐ)ᵀ + K R Kᵀ, Hₐ = [H, 1].
+        Pa = np.empty((13, 13))
+        Pa[:12, :12], Pa[:12, 12], Pa[12, :12], Pa[12, 12] = h.P, h.Pxb, h.Pxb, h.Pbb
+        A = _EYE13 - np.outer(K, np.append(Hr, 1.0))
+        Pa = A @ Pa @ A.T
+        Pa += var_w * np.outer(K, K)
+        Pa += Pa.T
+        Pa *= 0.5
+        h.P, h.Pxb, h.Pbb = Pa[:12, :12].copy(), Pa[:12, 12].copy(), float(Pa[12, 12])
+        if is_best:
+            self._sweep_nis.append(d2)
+        post = innovation - float(Hr @ dx[:12]) - float(dx[12])
+        return True, False, abs(post)
 
     def _gate(self, nu, HP, H):
         """Normalised squared innovations ν²/S_ii (list) and which pass the gate (list of bools)."""

@@ -279,12 +279,14 @@ class HostPipeline:
             # One station at the identity: exactly the single-station tracker.
             if not self.config.filter:
                 return RevolutionSolver(constellation, calibration=dev.calibration, sigma=sigma)
-            return PoseTracker(constellation, calibration=dev.calibration, gate=self.config.gate_sigma, sigma=sigma)
+            return PoseTracker(constellation, calibration=dev.calibration, gate=self.config.gate_sigma, sigma=sigma,
+                               common_share=self.config.angle_noise_common)
         calibrations = {k: c for k, c in dev.calibrations.items() if k in self.stations}
         if not self.config.filter:
             return RevolutionSolver(constellation, sigma=sigma, stations=self.stations, calibrations=calibrations,
                                     cycle_s=self._cycle_s(period_ticks, tick_hz))
         return PoseTracker(constellation, gate=self.config.gate_sigma, sigma=sigma, stations=self.stations,
+                           common_share=self.config.angle_noise_common,
                            calibrations=calibrations)
 
     def _cycle_s(self, period_ticks: int, tick_hz: float) -> float:

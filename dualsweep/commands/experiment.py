@@ -53,7 +53,9 @@ def register(subparsers) -> None:
     lat = sub.add_parser("latency", help="the latency budget: crossing → host, by stage, for baud, "
                                          "latency timer and streaming mode",
                          description="Runs the paper preset through dualsweep run's loop for each setting "
-                                     "and prints latency p50/p99 per laser crossing and each stage's median.")
+                                     "and prints latency p50/p99 per laser crossing and each stage's median; "
+                                     "then per pulse against per sweep on the low-latency link, the same "
+                                     "seed: pose RMSE (and their ratio), and the lag behind a moving quad.")
     lat.add_argument("--duration", type=cli_errors.seconds, default=6.0, metavar="S",
                      help="emulated seconds per setting")
     lat.add_argument("--seed", type=_seed, default=1, help="seed of every run (default 1)")
@@ -161,6 +163,8 @@ def run_chain(args) -> int:
 def run_latency(args) -> int:
     """Handler of `dualsweep experiment latency`."""
     print(budget.latency_markdown(budget.latency_rows(args.duration, args.seed)))
+    print()
+    print(budget.accuracy_markdown(budget.accuracy_rows(max(args.duration, 2.0), args.seed)))
     return 0
 
 

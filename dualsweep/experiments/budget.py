@@ -1,7 +1,9 @@
 """Two end-to-end measurements on `dualsweep run`'s own loop.
 
 - latency: crossing → bytes at the host, split into its stages, for the settings that move it
-  (baud, the USB bridge's latency timer, per-sweep or per-revolution streaming);
+  (baud, the USB bridge's latency timer, per-sweep, per-revolution or per-pulse streaming);
+- per pulse against per sweep on the same world and seed: the pose error of each (the ratio), and
+  the lag of the poses behind a moving object;
 - quantisation: the `ideal` chain's position RMSE over a grid of static objects against the
   Cramér–Rao bound of the timer's quantisation noise alone (one tick / √12 per angle).
 """
@@ -14,7 +16,14 @@ import tomllib
 import numpy as np
 
 LATENCY_SETTINGS = ((115200, 16, "per_sweep"), (115200, 1, "per_sweep"), (921600, 16, "per_sweep"),
-                    (921600, 1, "per_sweep"), (115200, 16, "per_revolution"), (921600, 1, "per_revolution"))
+                    (921600, 1, "per_sweep"), (115200, 16, "per_revolution"), (921600, 1, "per_revolution"),
+                    (115200, 16, "per_pulse"), (115200, 1, "per_pulse"), (921600, 16, "per_pulse"),
+                    (921600, 1, "per_pulse"))
+# A quad on a circle at 0.5 m/s (0.2 m radius, 2.51 s a turn) in the middle of the scan volume, facing
+# the station: the moving object of the lag measurement.
+MOVING_OBJECT = {"constellation": "quad", "trajectory": {"type": "circle", "center_m": [0.0, 1.5, 0.0],
+                                                         "radius_m": 0.2, "period_s": 0.8 * math.pi}}
+ACCURACY_STREAMS = ("per_sweep", "per_pulse")
 STAGE_NAMES = ("sweep_wait", "firmware", "uart", "usb_bridge")
 QUANTISATION_CENTRES = ((0.0, 1.5, 0.0), (1.2, 1.2, 0.6), (0.0, 3.0, 0.0))
 
@@ -36,22 +45,81 @@ def latency_rows(duration_s: float = 6.0, seed: int = 1) -> list[dict]:
 
     rows = []
     for baud, timer_ms, stream in LATENCY_SETTINGS:
-        rig = _rig("paper", seed, board={"baud": baud, "usb_latency_timer_ms": timer_ms, "stream": stream})
+        # the board streams in this mode from power-on; the host asks for the same on connecting
+        rig = _rig("paper", seed, board={"baud": baud, "usb_latency_timer_ms": timer_ms, "stream": stream},
+                   host={"stream": stream} if stream == "per_pulse" else None)
         s = RigRun(rig, RunOptions(duration_s=duration_s)).run()
         rows.append({"baud": baud, "latency_timer_ms": timer_ms, "stream": stream, "p50_s": s.latency_p50_s,
                      "p99_s": s.latency_p99_s, **{k: s.latency_stages_s[k] for k in STAGE_NAMES},
-                     "host_s": s.host_processing_p50_s})
+                     "host_s": s.host_processing_p50_s, "pose_rate_hz": s.pose_rate_hz})
     return rows
+
+
+def along_track_lag_s(records, world) -> float:
+    """Median lag of the poses behind a moving object, s: each pose's error along the true velocity
+    at its instant, over the speed (positive: the estimate trails the truth)."""
+    lags = []
+    for r in records:
+        t_ps = round(r.time_s * 1e12)
+        _, before = world.pose_at(r.object_id, t_ps - 500_000_000)
+        _, after = world.pose_at(r.object_id, t_ps + 500_000_000)
+        v = (after - before) / 1e-3
+        speed2 = float(v @ v)
+        if speed2 > 1e-4:
+            lags.append(-float((np.asarray(r.position) - np.asarray(r.true_position)) @ v) / speed2)
+    return float(np.median(lags)) if lags else math.nan
+
+
+def accuracy_rows(duration_s: float = 10.0, seed: int = 1) -> list[dict]:
+    """Per object (the paper's triangle; a quad moving at 0.5 m/s) and stream mode (per sweep, per
+    pulse) on the low-latency link, the same world and seed: position RMSE (all poses; once calibrated),
+    latency p50/p99, poses per second, the median lag behind the truth, and the age of a pose at the
+    host (latency p50 + lag). Poses of the first second (start-up) are not counted."""
+    from dualsweep.run import RigRun, RunOptions
+
+    rows = []
+    for name, objects in (("paper triangle, Lissajous", None), ("quad, circle at 0.5 m/s", [MOVING_OBJECT])):
+        for stream in ACCURACY_STREAMS:
+            rig = _rig("low-latency", seed, board={"stream": stream}, host={"stream": stream}, objects=objects)
+            run = RigRun(rig, RunOptions(duration_s=duration_s))
+            summary = run.run()
+            records = [r for r in run.evaluator.records if r.time_s >= 1.0]
+            err = np.array([r.position_error_m for r in records])
+            cal = np.array([r.position_error_m for r in records if r.calibrated])
+            lag = along_track_lag_s(records, run.world)
+            rows.append({"object": name, "stream": stream, "poses": len(records),
+                         "pose_rate_hz": summary.pose_rate_hz,
+                         "rmse_m": float(np.sqrt(np.mean(err ** 2))) if len(err) else math.nan,
+                         "rmse_calibrated_m": float(np.sqrt(np.mean(cal ** 2))) if len(cal) else math.nan,
+                         "p50_s": summary.latency_p50_s, "p99_s": summary.latency_p99_s,
+                         "lag_s": lag, "age_s": summary.latency_p50_s + lag})
+    return rows
+
+
+def accuracy_markdown(rows: list[dict]) -> str:
+    """The per-pulse against per-sweep table, with the RMSE ratio per object."""
+    out = ["| object | stream | poses/s | RMSE (mm) | RMSE once calibrated (mm) | ratio pulse/sweep | latency p50 / p99 (ms) "
+           "| lag (ms) | age at host (ms) |", "|---|---|---|---|---|---|---|---|---|"]
+    sweep = {r["object"]: r for r in rows if r["stream"] == "per_sweep"}
+    for r in rows:
+        base = sweep.get(r["object"])
+        ratio = (f"{r['rmse_calibrated_m'] / base['rmse_calibrated_m']:.2f}"
+                 if r["stream"] == "per_pulse" and base is not None else "")
+        out.append(f"| {r['object']} | {r['stream']} | {r['pose_rate_hz']:.1f} | {r['rmse_m'] * 1e3:.3f} | "
+                   f"{r['rmse_calibrated_m'] * 1e3:.3f} | {ratio} | {r['p50_s'] * 1e3:.2f} / {r['p99_s'] * 1e3:.2f} | "
+                   f"{r['lag_s'] * 1e3:.2f} | {r['age_s'] * 1e3:.2f} |")
+    return "\n".join(out)
 
 
 def latency_markdown(rows: list[dict]) -> str:
     """The latency table in milliseconds."""
-    out = ["| baud | latency timer | stream | p50 (ms) | p99 (ms) | sweep wait | firmware | UART | USB bridge | host (measured) |",
-           "|---|---|---|---|---|---|---|---|---|---|"]
+    out = ["| baud | latency timer | stream | p50 (ms) | p99 (ms) | sweep wait | firmware | UART | USB bridge | "
+           "host (measured) | poses/s |",
+           "|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
-        out.append(f"| {r['baud']} | {r['latency_timer_ms']} ms | {r['stream']} | {r['p50_s'] * 1e3:.1f} | "
-                   f"{r['p99_s'] * 1e3:.1f} | " + " | ".join(f"{r[k] * 1e3:.2f}" for k in STAGE_NAMES)
-                   + f" | {r['host_s'] * 1e3:.2f} |")
+        out.append(f"| {r['baud']} | {r['latency_timer_ms']} ms | {r['stream']} | {r['p50_s'] * 1e3:.2f} | "
+                   f"{r['p99_s'] * 1e3:.2f} | " + " | ".join(f"{r[k] * 1e3:.2f}" for k in STAGE_NAMES)
+                   + f" | {r['host_s'] * 1e3:.2f} | {r.get('pose_rate_hz', math.nan):.1f} |")
     return "\n".join(out)
 
 

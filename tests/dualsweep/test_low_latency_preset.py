@@ -17,7 +17,9 @@ def test_low_latency_is_the_paper_world_with_the_fast_link():
                if getattr(paper.board, f.name) != getattr(fast.board, f.name)}
     assert changed == {"baud", "usb_latency_timer_ms", "stream"}
     assert (fast.board.baud, fast.board.usb_latency_timer_ms, fast.board.stream) == (921600, 1, "per_pulse")
-    assert dataclasses.replace(fast.host, stream=None) == paper.host and fast.host.stream == "per_pulse"
+    # the host asks for per_pulse, and models the rotor's angle error shared by a sweep's sensors
+    assert dataclasses.replace(fast.host, stream=None, angle_noise_common=0.0) == paper.host
+    assert fast.host.stream == "per_pulse" and fast.host.angle_noise_common == 0.95
 
 
 def test_the_low_latency_baud_is_within_the_uart_tolerance():

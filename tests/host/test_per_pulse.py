@@ -192,9 +192,11 @@ def test_update_crossing_refuses_bad_input_and_waits_for_a_track(quad):
 
 
 def test_a_reflection_in_one_crossing_is_gated_and_the_track_goes_on(quad):
-    items = per_pulse_messages(quad, 8)
+    # the process noise closes by 0.8 a sweep while the object is still: after 40 revolutions the
+    # filter is sure of the pose to micrometres, and a 26 mrad jump cannot be the object
+    items = per_pulse_messages(quad, 44)
     msgs = [m for m, _, _ in items]
-    k = [n for n, m in enumerate(msgs) if isinstance(m, Crossing)][40]
+    k = [n for n, m in enumerate(msgs) if isinstance(m, Crossing)][40 * 8 + 1]
     bad = msgs[k]
     msgs[k] = Crossing(bad.sensor, bad.axis, 0, SEEN, bad.sweep_index, bad.rise + 20_000, PULSE_TICKS)  # 26 mrad off
     pipeline = HostPipeline(quad)
@@ -202,3 +204,27 @@ def test_a_reflection_in_one_crossing_is_gated_and_the_track_goes_on(quad):
     flagged = [o for o in outs if o.estimate.flags & 0x02]
     assert len(flagged) == 1 and flagged[0].sensor == bad.sensor
     assert np.linalg.norm(outs[-1].estimate.position - TRUE_POSITION) < 1e-4
+
+
+def test_modelling_the_sweeps_common_angle_error_keeps_single_crossings_from_pulling_the_pose(quad):
+    """A rotor error shared by every sensor of a sweep (here ±300 ticks, random per sweep) moves each
+    angle alike: the whole object seems turned about the station, and a single sensor's angle alone
+    cannot say so. With the share modelled (one error per sweep), the per-crossing poses stay nearer
+    the truth than when each angle's error is taken as its own."""
+    rng = np.random.default_rng(5)
+    msgs = []
+    for m, _, _ in per_pulse_messages(quad, 60):
+        if isinstance(m, SweepStart):
+            common = int(rng.integers(-300, 301))
+        else:
+            m = Crossing(m.sensor, m.axis, 0, SEEN, m.sweep_index, m.rise + common, m.width)
+        msgs.append(m)
+    frames = [protocol.encode(device_info(4))] + encode_all(msgs)
+    rmse = {}
+    for share in (0.0, 0.95):
+        pipeline = HostPipeline(quad, HostConfig(angle_noise_ticks=300, angle_noise_common=share))
+        outs = [o for o in feed(pipeline, frames) if o.sensor is not None][200:]
+        rmse[share] = math.sqrt(np.mean([np.sum((o.estimate.position - TRUE_POSITION) ** 2) for o in outs]))
+    assert rmse[0.95] < 0.7 * rmse[0.0], rmse
+    with pytest.raises(ConfigError, match="angle_noise_common"):
+        HostConfig.from_table({"angle_noise_common": 1.0})
