@@ -58,6 +58,9 @@ def register(subparsers) -> None:
                                      "seed: pose RMSE (and their ratio), and the lag behind a moving quad.")
     lat.add_argument("--duration", type=cli_errors.seconds, default=6.0, metavar="S",
                      help="emulated seconds per setting")
+    lat.add_argument("--accuracy-duration", type=cli_errors.seconds, default=20.0, metavar="S",
+                     help="emulated seconds of each per pulse / per sweep accuracy run (default 20: the "
+                          "calibration arrives at 7.5 s)")
     lat.add_argument("--seed", type=_seed, default=1, help="seed of every run (default 1)")
     lat.set_defaults(func=run_latency)
     qu = sub.add_parser("quantisation", help="the ideal chain's position RMSE against the Cramér–Rao bound "
@@ -164,7 +167,7 @@ def run_latency(args) -> int:
     """Handler of `dualsweep experiment latency`."""
     print(budget.latency_markdown(budget.latency_rows(args.duration, args.seed)))
     print()
-    print(budget.accuracy_markdown(budget.accuracy_rows(max(args.duration, 2.0), args.seed)))
+    print(budget.accuracy_markdown(budget.accuracy_rows(args.accuracy_duration, args.seed)))
     return 0
 
 

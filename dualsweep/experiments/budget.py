@@ -70,11 +70,11 @@ def along_track_lag_s(records, world) -> float:
     return float(np.median(lags)) if lags else math.nan
 
 
-def accuracy_rows(duration_s: float = 10.0, seed: int = 1) -> list[dict]:
+def accuracy_rows(duration_s: float = 20.0, seed: int = 1) -> list[dict]:
     """Per object (the paper's triangle; a quad moving at 0.5 m/s) and stream mode (per sweep, per
     pulse) on the low-latency link, the same world and seed: position RMSE (all poses; once calibrated),
     latency p50/p99, poses per second, the median lag behind the truth, and the age of a pose at the
-    host (latency p50 + lag). Poses of the first second (start-up) are not counted."""
+    host (latency p50 + lag), all over the calibrated poses (the broadcast arrives at 7.5 s)."""
     from dualsweep.run import RigRun, RunOptions
 
     rows = []
@@ -83,10 +83,11 @@ def accuracy_rows(duration_s: float = 10.0, seed: int = 1) -> list[dict]:
             rig = _rig("low-latency", seed, board={"stream": stream}, host={"stream": stream}, objects=objects)
             run = RigRun(rig, RunOptions(duration_s=duration_s))
             summary = run.run()
-            records = [r for r in run.evaluator.records if r.time_s >= 1.0]
+            records = run.evaluator.records
             err = np.array([r.position_error_m for r in records])
-            cal = np.array([r.position_error_m for r in records if r.calibrated])
-            lag = along_track_lag_s(records, run.world)
+            calibrated = [r for r in records if r.calibrated]
+            cal = np.array([r.position_error_m for r in calibrated])
+            lag = along_track_lag_s(calibrated, run.world)
             rows.append({"object": name, "stream": stream, "poses": len(records),
                          "pose_rate_hz": summary.pose_rate_hz,
                          "rmse_m": float(np.sqrt(np.mean(err ** 2))) if len(err) else math.nan,
