@@ -229,8 +229,11 @@ def _summary(pipeline: HostPipeline, link: SerialLink | None, writer: OutputSet,
              + (f" ({', '.join(f'{k} {v}' for k, v in sorted(s.decode_errors.items()))})" if s.decode_errors else ""),
              f"  sequence gaps {s.sequence_gaps} ({s.frames_missing} frames missing); sweeps {s.sweeps}, used "
              f"{s.sweeps_used}, dropped {s.sweeps_dropped} (sensor-count mismatch {s.sensor_count_mismatches}, "
-             f"unknown device frames {s.unknown_devices}); solver errors {s.solver_errors}",
-             f"  poses {s.poses} written {writer.count}"
+             f"unknown device frames {s.unknown_devices}); solver errors {s.solver_errors}"]
+    if s.crossings or s.sweep_starts:
+        lines.append(f"  per pulse: windows {s.sweep_starts}, crossings {s.crossings}, used one by one "
+                     f"{s.crossings_used}, gathered into sweeps {s.crossings_gathered}, dropped {s.crossings_dropped}")
+    lines += [f"  poses {s.poses} written {writer.count}"
              + (f", last residual {s.last_residual * 1e6:.1f} µrad" if s.poses else "")]
     if link is not None:
         ls = link.stats
