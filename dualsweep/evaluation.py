@@ -171,8 +171,8 @@ class Evaluator:
             self.latencies.add((arrival_ps - crossing_ps) * 1e-12)
             self.recent_latencies.append((arrival_ps - crossing_ps) * 1e-12)
             if frame is not None and (frame.window_close_ps is not None or sensor is not None):
-                # a Crossing frame waits for no window: from the crossing on it is the firmware's
-                # (the pulse's second half, the capture, the main loop's pass that builds the frame)
+                # A Crossing frame waits for no window: its trace's "close" is its pulse's falling-edge
+                # capture, so "sweep_wait" is the pulse's second half (none known: nothing)
                 close = frame.window_close_ps if frame.window_close_ps is not None else crossing_ps
                 for name, begin, end in (("sweep_wait", crossing_ps, close),
                                          ("firmware", close, frame.queued_ps),

@@ -30,7 +30,8 @@ def test_per_pulse_waits_for_no_window_and_sends_small_frames(monkeypatch):
     sweep, pulse = budget.latency_rows(duration_s=2.0)
     # a Crossing is 25 bytes on the wire: 250 bits at 923077 baud (DL 3, 5/8 at 72 MHz) = 0.271 ms
     assert abs(pulse["uart"] - 25 * 10 / (72e6 / 78)) < 0.05e-3
-    assert pulse["sweep_wait"] == 0.0 and sweep["sweep_wait"] > 10e-3
+    # per pulse the "wait" is the pulse's second half (crossing → falling-edge capture): microseconds
+    assert 0.0 < pulse["sweep_wait"] < 0.05e-3 and sweep["sweep_wait"] > 10e-3
     assert pulse["p50_s"] < 3e-3                     # the goal
     # the triangle's 3 sensors on 2 axes at 15 Hz: 90 poses a second against one per sweep (30)
     assert 80 < pulse["pose_rate_hz"] <= 90 and 25 < sweep["pose_rate_hz"] <= 30
