@@ -11,6 +11,11 @@ their innovation likelihood; a sequential probability ratio test drops one only 
 is clear, hypotheses merge only once they coincide within their own uncertainty, a still track
 carries each P3P branch of its own angles, and ``ambiguous`` stays True while more than one lives.
 
+Per pulse: ``update_crossing`` takes one angle of one sensor at its own time, a scalar update of
+the same measurement model (the Crazyflie's sweep-angle one); a track still starts from a pair
+of whole sweeps (``update``), and is declared lost after as many rejected angles as
+``max_rejected`` whole sweeps hold.
+
 Several base stations: the state is in the room frame, and each sweep is predicted through the
 pose and calibration of the station that made it (``stations``, ``calibrations``; ``update``'s
 ``station``). A wrong P3P branch of one station's angles predicts another station's angles wrongly,
@@ -44,6 +49,7 @@ _SPAWN_D2 = 9.0              # a branch nearer than 3 sd to a hypothesis is alre
 _SPAWN_SPEED = 0.05          # m/s (and ω × radius): below it, still: motion barely tells the branches apart
 _MERGE_AGE = 30              # sweeps (1 s) before hypotheses may merge: until then P holds the start's spread
 _OTHERS_DECIDE_S = 1.0       # another station's angles used this recently decide the branch: no twins
+_EYE13 = np.eye(13)
 
 
 class TrackFlags(IntFlag):
@@ -91,7 +97,9 @@ class PoseTracker:
     hypothesis is dropped once e¹⁵ ≈ 3·10⁶ times less likely than the best); initial: an optional
     known starting pose (R, p) that decides the P3P ambiguity; stations: each base station's pose
     in the room frame by station id (default: station 0 at the identity, the room being its frame);
-    calibrations: each station's calibration by id (``calibration`` is station 0's).
+    calibrations: each station's calibration by id (``calibration`` is station 0's); common_share:
+    the share of the angle noise variance common to all sensors of one sweep (the rotor's wobble
+    and speed ripple), which ``update_crossing`` models as one error per sweep (``update`` does not).
     """
 
     def __init__(self, constellation, *, calibration: Calibration | None = None,
@@ -100,7 +108,7 @@ class PoseTracker:
                  gate: float = 5.0, max_rejected: int = 4,
                  max_pair_gap_s: float = 0.1, prune_score: float = 30.0, initial=None,
                  adaptive_noise: bool = False, stations: dict[int, StationPose] | None = None,
-                 calibrations: dict[int, Calibration] | None = None):
+                 calibrations: dict[int, Calibration] | None = None, common_share: float = 0.0):
         self.points, self.normals = constellation_arrays(constellation)
         self.constellation = constellation
         self._length = float(np.max(np.linalg.norm(self.points - self.points.mean(axis=0), axis=1)))
@@ -130,6 +138,9 @@ class PoseTracker:
         if not 0 < quiet_ratio <= 1:
             raise ValueError(f"PoseTracker quiet_ratio is {quiet_ratio!r}; must be in (0, 1]")
         self.quiet_ratio = float(quiet_ratio)
+        if not (isinstance(common_share, (int, float)) and 0.0 <= common_share < 1.0):
+            raise ValueError(f"PoseTracker common_share is {common_share!r}; must be in [0, 1)")
+        self.common_share = float(common_share)
         self.q_scale = 1.0
         self._nis = 1.0
         self.gate2 = float(gate) ** 2
@@ -146,6 +157,10 @@ class PoseTracker:
         self._last_dt = 0.0
         self._history: dict[int, list] = {}
         self._second_diffs: list[float] = []
+        self._gated_crossings = 0   # consecutive gated single-crossing updates
+        self._sweep_nis: list[float] = []   # update_crossing: the current sweep's normalised innovations ...
+        self._sweep_key = None              # ... and its (station, axis)
+        self._lost = False          # update_crossing lost the track: the next start says REINITIALISED
 
     @property
     def initialised(self) -> bool:
@@ -161,7 +176,8 @@ class PoseTracker:
         """Forget the track (the next azimuth + elevation pair starts a new one)."""
         self._hyps = []
         self._last = {}
-        self._rejected = 0
+        self._rejected = self._gated_crossings = 0
+        self._lost = False
         self.last_used = {}
 
     def stations_used(self, time_s: float, window_s: float) -> tuple[int, ...]:
@@ -199,7 +215,11 @@ class PoseTracker:
             self._learn_noise((station, axis), z, t0)
 
         if not self._hyps:
-            return self._try_start(station, axis, t_ref)
+            est = self._try_start(station, axis, t_ref)
+            if est is not None and self._lost:
+                self._lost = False
+                est = _replace_flags(est, est.flags | TrackFlags.REINITIALISED)
+            return est
 
         flags = 0
         self._last_dt = max(t_ref - self._hyps[0].t, 0.0)
@@ -236,6 +256,69 @@ class PoseTracker:
         if axis == 1 and len(self.points) == 3 and len(self._hyps) < _MAX_HYPOTHESES:
             self._spawn_twins(station, t_ref)
         return self._estimate(max(t_ref, t_state), rms, flags)
+
+    def update_crossing(self, station: int, axis: int, sensor: int, angle: float,
+                        time_s: float) -> PoseEstimate | None:
+        """Feed one crossing: the measured ``angle`` (rad) of one ``sensor`` on rotor ``axis`` of
+        base station ``station`` at ``time_s`` (board clock, s) — one scalar EKF update, as the
+        Crazyflie's sweep-angle measurement model. Returns the pose, or None while no track exists
+        (a track starts from whole sweeps: ``update``)."""
+        if axis not in (0, 1):
+            raise ValueError(f"axis is {axis!r}; allowed 0 (azimuth) or 1 (elevation)")
+        if station not in self.stations:
+            raise ValueError(f"station is {station!r}; this tracker knows the poses of stations "
+                             f"{sorted(self.stations)}")
+        n = len(self.points)
+        if not (isinstance(sensor, int) and 0 <= sensor < n):
+            raise ValueError(f"sensor is {sensor!r}; allowed 0..{n - 1} for this {n}-sensor constellation")
+        angle, t = float(angle), float(time_s)
+        if not math.isfinite(angle) or not math.isfinite(t):
+            raise ValueError(f"crossing angle {angle!r} rad at {t!r} s: both must be finite")
+        if not self._hyps:
+            return None
+        flags = 0
+        self._last_dt = max(t - self._hyps[0].t, 0.0)
+        for h in self._hyps:
+            h.predict(t, self.q_scale * self.q_acc, self.q_scale * self.q_ang)
+        t_state = self._hyps[0].t   # later than t: a crossing older than the state (see update)
+        zl = [math.nan] * n
+        zl[sensor] = angle
+        dts = [t - t_state] * n
+        best = self._best_index()
+        # One angle cannot tell a reflection from the object starting to move: the second gated
+        # crossing in a row opens the process noise (update's "most sensors off at once").
+        escape = self._gated_crossings >= 1
+        # The process noise follows the mean NIS of a whole sweep, as with update: one angle's χ²(1)
+        # is too noisy a test, and the decay per update would run n times faster.
+        if (station, axis) != self._sweep_key or len(self._sweep_nis) >= n:
+            if self._sweep_nis:
+                self._adapt(sum(self._sweep_nis) / len(self._sweep_nis), None, None, None)
+            self._sweep_nis, self._sweep_key = [], (station, axis)
+            for h in self._hyps:   # a new sweep: a new draw of the rotor's common angle error
+                h.b, h.Pxb, h.Pbb = 0.0, np.zeros(12), self.common_share * self.noise_var
+        results = [self._update_crossing_one(h, station, axis, zl, dts, sensor, escape) for h in self._hyps]
+        accepted, gated, rms = results[best]
+        if gated:
+            flags |= TrackFlags.GATED_OUTLIER
+        if accepted:
+            self.last_used[station] = t
+            self._rejected = 0
+            self._gated_crossings = 0
+        else:
+            flags |= TrackFlags.COASTING
+            self._gated_crossings += 1
+            self._rejected += 1
+            if self._rejected >= self.max_rejected * n:
+                # Lost (as many rejected angles as max_rejected whole sweeps hold): the next
+                # azimuth + elevation pair of sweeps starts it again.
+                self._hyps = []
+                self._rejected = self._gated_crossings = 0
+                self._lost = True
+                return None
+        self._prune()
+        if axis == 1 and n == 3 and len(self._hyps) < _MAX_HYPOTHESES:
+            self._spawn_twins(station, t)
+        return self._estimate(max(t, t_state), rms, flags)
 
     # -- internals ---------------------------------------------------------------------------
 
@@ -370,6 +453,58 @@ class PoseTracker:
         if is_best:
             self._adapt(sum(d for d, o in zip(d2, ok) if o) / n_ok, post, H, h.P)
         return True, gated, math.sqrt(float(post @ post) / len(post))
+
+    def _update_crossing_one(self, h: Hypothesis, station, axis, z, dts, sensor, escape):
+        """One angle into one hypothesis, with the sweep's common angle error b as a 13th state:
+        z = h(x) + b + v, Var b = common_share · σ², Var v = (1 − common_share) · σ². Over a whole
+        sweep this is the batch update with the sweep's correlated noise, and no single angle
+        drags the weakly observed range with the rotor's error all sensors share."""
+        nu, H = h.measure(self._pts, [sensor], axis, self._models[station], dts, z, self._poses[station])
+        var_w = (1.0 - self.common_share) * self.noise_var
+        is_best = h is self._hyps[self._reported]
+        Hr = H[0]
+        for attempt in (0, 1):
+            innovation = float(nu[0]) - h.b
+            PH = h.P @ Hr + h.Pxb                 # P Hᵀ + Pxb: the state's covariance with this angle
+            HPb = float(Hr @ h.Pxb) + h.Pbb       # ... and the bias'
+            S = float(Hr @ PH) + HPb + var_w
+            d2 = innovation * innovation / S
+            if d2 <= self.gate2 or attempt or not (escape and is_best):
+                break
+            # the second angle in a row off: the object started to move (update's escape)
+            if self.q_scale < 1.0:
+                self.q_scale = 1.0
+                h.P = h.P + process_noise(self._last_dt, self.q_acc, self.q_ang)
+            elif self.adaptive_noise:
+                self.noise_var = min(self.noise_var * 9.0, _MAX_NOISE_VAR)
+                var_w = (1.0 - self.common_share) * self.noise_var
+            else:
+                break
+        h.age += 1
+        scored = len(self._hyps) > 1
+        if d2 > self.gate2:
+            if scored:
+                h.score += self.gate2
+            return False, True, float("nan")
+        if scored:
+            h.score += d2 + math.log(S) - math.log(var_w)
+        K = np.append(PH, HPb) / S                # the gain of (x, b)
+        dx = K * innovation
+        h.inject(dx[:12])
+        h.b += float(dx[12])
+        # Joseph form over the augmented (x, b): (I − K Hₐ) Pₐ (I − K Hₐ)ᵀ + K R Kᵀ, Hₐ = [H, 1].
+        Pa = np.empty((13, 13))
+        Pa[:12, :12], Pa[:12, 12], Pa[12, :12], Pa[12, 12] = h.P, h.Pxb, h.Pxb, h.Pbb
+        A = _EYE13 - np.outer(K, np.append(Hr, 1.0))
+        Pa = A @ Pa @ A.T
+        Pa += var_w * np.outer(K, K)
+        Pa += Pa.T
+        Pa *= 0.5
+        h.P, h.Pxb, h.Pbb = Pa[:12, :12].copy(), Pa[:12, 12].copy(), float(Pa[12, 12])
+        if is_best:
+            self._sweep_nis.append(d2)
+        post = innovation - float(Hr @ dx[:12]) - float(dx[12])
+        return True, False, abs(post)
 
     def _gate(self, nu, HP, H):
         """Normalised squared innovations ν²/S_ii (list) and which pass the gate (list of bools)."""
