@@ -50,6 +50,10 @@ MAX_HELD_SWEEPS = 1024               # sweeps (per pulse: SweepStarts and Crossi
 WINDOWS_KEPT = 2                     # per station: the open window and the one before (its NO_FALL crossings)
 _SEEN, _NO_FALL, _MULTIPLE = int(PulseFlags.SEEN), int(PulseFlags.NO_FALL), int(PulseFlags.MULTIPLE)
 POSE_RATE_WINDOW_S = 2.0
+# A station whose windows hold several pulses of a sensor this often shares the room with light out of
+# turn (wall reflections make 0.3-1 %; a free-running second station, 98 %): checked per this many pulses.
+FOREIGN_SHARE = 0.25
+FOREIGN_CHECK_PULSES = 400
 
 
 class CalibrationSource(Enum):
@@ -102,6 +106,7 @@ class EventCode(enum.StrEnum):
     CALIBRATION = "calibration"
     CALIBRATION_IGNORED = "calibration_ignored"
     CALIBRATION_INVALID = "calibration_invalid"
+    FOREIGN_LIGHT = "foreign_light"
 
 
 @dataclass(frozen=True, slots=True)
@@ -177,6 +182,7 @@ class _Device:
         self.last_seq: int | None = None
         self.last_sync_tick: int | None = None
         self.mismatch_reported = False
+        self.slots: dict[int, list[int]] = {}   # per station: [pulses seen, of them MULTIPLE] since the last check
 
     @property
     def calibration(self) -> Calibration | None:
@@ -522,8 +528,29 @@ class HostPipeline:
                             f"{constellation.name!r} has {constellation.size}: its sweeps are dropped; give a "
                             f"constellation with {len(sweep.pulses)} sensors (--constellation)")
             return
+        self._count_multiple(dev, sweep.base_station, [p.flags for p in sweep.pulses])
         if self._window_opens(dev, sweep.base_station, sweep.sync_tick, sweep.period_ticks):
             self._use_sweep(dev, sweep, arrival_s, out)
+
+    def _count_multiple(self, dev: _Device, station: int, flags) -> None:
+        """Warn once per station when most of its windows' pulses came with another (MULTIPLE): light that
+        sweeps out of turn, which the board cannot tell from the station's own (a free-running station)."""
+        counts = dev.slots.setdefault(station, [0, 0])
+        for f in flags:
+            if f & PulseFlags.SEEN:
+                counts[0] += 1
+                counts[1] += bool(f & PulseFlags.MULTIPLE)
+        if counts[0] < FOREIGN_CHECK_PULSES:
+            return
+        share, counts[:] = counts[1] / counts[0], [0, 0]
+        if share > FOREIGN_SHARE:
+            self._event(EventLevel.WARNING, EventCode.FOREIGN_LIGHT, dev.id,
+                        f"device {dev.id}: base station {station}: {share:.0%} of the pulses in its sweep windows "
+                        f"came with another pulse of the same sensor (MULTIPLE): other light sweeps the room out "
+                        f"of turn (a base station not locked to the others?) and the board cannot tell which pulse "
+                        f"is this station's, so its angles and poses are unreliable; share the room by time "
+                        f"division (docs/architecture.md, \"Several base stations\")",
+                        once_key=("foreign", dev.id, station))
 
     def _window_opens(self, dev: _Device, station: int, sync_tick: int, period_ticks: int) -> bool:
         """A sweep window of ``station`` (a Sweep, or per pulse its SweepStart): False if it cannot be used;
@@ -613,6 +640,7 @@ class HostPipeline:
 
     def _crossing(self, dev: _Device, crossing: Crossing, arrival_s: float, out: list[PoseOutput]) -> None:
         station, index = crossing.base_station, crossing.sweep_index & 0xFFFF
+        self._count_multiple(dev, station, (crossing.flags,))
         start = dev.windows.get(station, {}).get(index)
         if start is None or start.axis != crossing.axis:
             self.stats.crossings_dropped += 1
