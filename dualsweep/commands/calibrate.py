@@ -15,6 +15,7 @@ from host.calibrate.samples import broadcast_calibration
 from host.calibrate.writer import stations_toml, summary_lines
 from host.config import TIMINGS
 from host.geometry import rotation_from_quaternion
+from host.recording import RecordingReader
 
 from .cli_errors import fail, integer, number
 from .track import constellation_from_table
@@ -131,7 +132,6 @@ def calibrate_command(args) -> int:
 def _constellation(args) -> Constellation:
     if args.constellation:
         return Constellation.load(args.constellation)
-    from host.recording import RecordingReader
     with RecordingReader(args.recording) as reader:
         table = reader.metadata.get("constellation")
     if table is None:

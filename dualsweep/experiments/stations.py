@@ -12,6 +12,9 @@
 """
 from __future__ import annotations
 
+# The rig loader, the run loop and the emulator are imported inside the functions, as in budget.py: the
+# experiments package is loaded by the CLI, and `dualsweep --help` need not load the whole chain.
+
 import tomllib
 
 import numpy as np

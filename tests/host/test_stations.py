@@ -19,10 +19,11 @@ import pytest
 
 import protocol
 from host.config import HostConfig, StationConfig
+from host.ekf import Hypothesis
 from host.filter import PoseTracker, TrackFlags
 from host.measurement import Calibration, StationPose
 from host.pipeline import CalibrationSource, EventCode, HostPipeline
-from host.solvers import solve_pose
+from host.solvers import scalar, solve_pose
 from protocol import BaseStationInfo, PulseFlags, SensorPulse, Sweep
 from tests.helpers.synth import rot as rotation
 
@@ -463,9 +464,6 @@ def test_tracker_refuses_a_station_it_has_no_pose_for(quad):
 def test_the_ekf_measurement_is_the_station_frame_angle(quad):
     """Hypothesis.measure with a station pose: the innovation is z minus the angle computed here
     (room point into the station frame, atan2), and H's position columns its finite differences."""
-    from host.ekf import Hypothesis
-    from host.solvers import scalar
-
     st = station(3)
     pose = st.config().pose
     h = Hypothesis(UP, STILL_AT, np.eye(12), 0.0)

@@ -5,12 +5,14 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import tomllib
 
 import numpy as np
 import pytest
 
 import protocol
 from dualsweep.cli import main
+from dualsweep.rig import preset_text, rig_from_table
 from host.config import HostConfig, StationConfig, load_stations
 from host.measurement import Calibration, StationPose
 from host.recording import Recorder
@@ -88,9 +90,6 @@ def test_station_0_calibration_given_twice_is_refused():
 
 
 def test_a_rig_takes_host_stations():
-    from dualsweep.rig import rig_from_table, preset_text
-    import tomllib
-
     table = tomllib.loads(preset_text("paper"))
     table.setdefault("host", {})["stations"] = [station_table(0)]
     rig = rig_from_table(table, "test")
