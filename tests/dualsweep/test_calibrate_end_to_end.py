@@ -1,6 +1,7 @@
-"""`dualsweep calibrate` end to end: the two-stations rig emulated for 60 s with the ideal
-imperfections, the host's received bytes recorded as `track --record` records them, calibrated, and
-station 1 compared with the rig's truth (which only this test reads)."""
+"""`dualsweep calibrate` end to end: the two-stations room emulated for 60 s as the `ideal` preset's
+world is (its imperfections off, its front end without hysteresis or band limit, its LED instant), the
+host's received bytes recorded as `track --record` records them, calibrated, and station 1 compared
+with the rig's truth (which only this test reads)."""
 from __future__ import annotations
 
 import tomllib
@@ -17,8 +18,10 @@ from host.recording import Recorder
 
 def test_two_stations_ideal_within_the_goal(tmp_path):
     table = tomllib.loads(preset_text("two-stations"))
-    table["imperfections"] = tomllib.loads(preset_text("ideal"))["imperfections"]
-    rig = rig_from_table(table, "two-stations, ideal imperfections", 1)
+    ideal = tomllib.loads(preset_text("ideal"))
+    table["imperfections"], table["front_end"] = ideal["imperfections"], ideal["front_end"]
+    table["blinker"]["rise_time_s"] = ideal["blinker"]["rise_time_s"]
+    rig = rig_from_table(table, "two-stations, the ideal world", 1)
     run = RigRun(rig, RunOptions(duration_s=60.0, keep_records=False))
     raw = tmp_path / "walk.raw"
     with Recorder(raw, {"constellation": constellation_table(run.world.objects[0].constellation)}) as rec:
@@ -32,5 +35,5 @@ def test_two_stations_ideal_within_the_goal(tmp_path):
     p_true = s0.rotation.T @ (np.array(s1.position_m) - np.array(s0.position_m))
     w, x, y, z = est[1]["orientation"]
     rot_err = (Rotation.from_quat([x, y, z, w]) * Rotation.from_matrix(R_true).inv()).magnitude()
-    assert np.linalg.norm(np.array(est[1]["position_m"]) - p_true) < 1e-3      # the goal: 1 mm
-    assert rot_err < 2e-4   # measured 0.104 mrad against the goal of 0.1 (docs/calibrate.md)
+    assert np.linalg.norm(np.array(est[1]["position_m"]) - p_true) < 1e-3      # the goal: 1 mm (0.005 measured)
+    assert rot_err < 1e-4                                     # the goal: 0.1 mrad (0.0017 measured)
