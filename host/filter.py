@@ -190,11 +190,7 @@ class PoseTracker:
         in seconds on the board's clock; ``times_s`` (N,) optionally when each sensor was crossed
         (measurement.sweep_times), otherwise all at ``time_s``. Returns the pose, or None until a
         track has started."""
-        if axis not in (0, 1):
-            raise ValueError(f"axis is {axis!r}; allowed 0 (azimuth) or 1 (elevation)")
-        if station not in self.stations:
-            raise ValueError(f"station is {station!r}; this tracker knows the poses of stations "
-                             f"{sorted(self.stations)}")
+        self._check_axis_station(axis, station)
         n = len(self.points)
         z = np.asarray(angles, float)
         if z.shape != (n,):
@@ -263,11 +259,7 @@ class PoseTracker:
         base station ``station`` at ``time_s`` (board clock, s) — one scalar EKF update, as the
         Crazyflie's sweep-angle measurement model. Returns the pose, or None while no track exists
         (a track starts from whole sweeps: ``update``)."""
-        if axis not in (0, 1):
-            raise ValueError(f"axis is {axis!r}; allowed 0 (azimuth) or 1 (elevation)")
-        if station not in self.stations:
-            raise ValueError(f"station is {station!r}; this tracker knows the poses of stations "
-                             f"{sorted(self.stations)}")
+        self._check_axis_station(axis, station)
         n = len(self.points)
         if not (isinstance(sensor, int) and 0 <= sensor < n):
             raise ValueError(f"sensor is {sensor!r}; allowed 0..{n - 1} for this {n}-sensor constellation")
@@ -321,6 +313,13 @@ class PoseTracker:
         return self._estimate(max(t, t_state), rms, flags)
 
     # -- internals ---------------------------------------------------------------------------
+
+    def _check_axis_station(self, axis: int, station: int) -> None:
+        if axis not in (0, 1):
+            raise ValueError(f"axis is {axis!r}; allowed 0 (azimuth) or 1 (elevation)")
+        if station not in self.stations:
+            raise ValueError(f"station is {station!r}; this tracker knows the poses of stations "
+                             f"{sorted(self.stations)}")
 
     def _learn_noise(self, key, z, t: float) -> None:
         """Angle noise from second differences of each sensor's angle over three consecutive

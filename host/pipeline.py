@@ -592,6 +592,19 @@ class HostPipeline:
             dev.periods = {}
         dev.periods.setdefault(station, period_ticks)
 
+    def _solver_error(self, dev: _Device, what: str, exc: Exception) -> None:
+        """A sweep or crossing the tracker could not use: counted, and said once per device."""
+        self.stats.solver_errors += 1
+        self._event(EventLevel.WARNING, EventCode.SOLVER_ERROR, dev.id,
+                    f"device {dev.id}: {what} could not be used: {exc}; further ones are only counted",
+                    once_key=("solver", dev.id))
+
+    def _stations_used(self, dev: _Device, estimate, tick_hz: float) -> tuple[int, ...]:
+        """The stations whose sweeps the estimate used within the last 2 revolution cycles."""
+        if self._one_station:
+            return (0,)
+        return dev.tracker.stations_used(estimate.time_s, 2.0 * self._cycle_s(dev.period_ticks, tick_hz))
+
     def _use_sweep(self, dev: _Device, sweep: Sweep, arrival_s: float, out: list[PoseOutput]) -> None:
         """One sweep to the tracker (its window's checks passed), and its pose to ``out``."""
         station = sweep.base_station
@@ -607,17 +620,11 @@ class HostPipeline:
                 estimate = dev.tracker.update(sweep.axis, angles, sweep.sync_tick / tick_hz, times_s=times,
                                               station=station)
         except (ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
-            self.stats.solver_errors += 1
-            self._event(EventLevel.WARNING, EventCode.SOLVER_ERROR, dev.id,
-                        f"device {dev.id}: sweep {sweep.sweep_index} could not be used: {exc}; further "
-                        f"ones are only counted", once_key=("solver", dev.id))
+            self._solver_error(dev, f"sweep {sweep.sweep_index}", exc)
             return
         self.stats.sweeps_used += 1
         if estimate is not None:
-            if self._one_station:
-                used = (0,)
-            else:
-                used = dev.tracker.stations_used(estimate.time_s, 2.0 * self._cycle_s(dev.period_ticks, tick_hz))
+            used = self._stations_used(dev, estimate, tick_hz)
             out.append(PoseOutput(dev.id, estimate.time_s, arrival_s, sweep.seq, sweep.sweep_index,
                                   sweep.axis, estimate, tuple(p.seen for p in sweep.pulses),
                                   all(k in dev.calibrations for k in used), station, used))
@@ -673,16 +680,12 @@ class HostPipeline:
                                                2.0 * math.pi * ticks / start.period_ticks,
                                                (start.sync_tick + ticks) / tick_hz)
         except (ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
-            self.stats.solver_errors += 1
-            self._event(EventLevel.WARNING, EventCode.SOLVER_ERROR, dev.id,
-                        f"device {dev.id}: a crossing of sweep {start.sweep_index} could not be used: {exc}; "
-                        f"further ones are only counted", once_key=("solver", dev.id))
+            self._solver_error(dev, f"a crossing of sweep {start.sweep_index}", exc)
             return
         self.stats.crossings_used += 1
         if estimate is None:    # the track was lost: the next windows' crossings are gathered again
             return
-        used = (0,) if self._one_station else tracker.stations_used(
-            estimate.time_s, 2.0 * self._cycle_s(dev.period_ticks, tick_hz))
+        used = self._stations_used(dev, estimate, tick_hz)
         out.append(PoseOutput(dev.id, estimate.time_s, arrival_s, crossing.seq, start.sweep_index, crossing.axis,
                               estimate, tuple(i == crossing.sensor for i in range(n)),
                               all(k in dev.calibrations for k in used), station, used, crossing.sensor))

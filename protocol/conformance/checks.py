@@ -199,6 +199,23 @@ def check_sequence(exchange: Exchange) -> CheckResult:
                    problems, f"{count} frames in sequence{note}")
 
 
+
+def _window_order_problems(at: str, before, window) -> list[str]:
+    """One station's windows (Sweeps, or per pulse SweepStarts) after ``before``: the index advances,
+    its parity follows the axis, the sync tick moves on."""
+    if before is None:
+        return []
+    problems = []
+    step = (window.sweep_index - before.sweep_index) & 0xFFFFFFFF
+    if not 0 < step < 0x80000000:
+        problems.append(f"{at}: sweep index {before.sweep_index}->{window.sweep_index} does not advance")
+    elif (window.axis != before.axis) != (step % 2 == 1):
+        problems.append(f"{at}: axis {Axis(window.axis).name} after {Axis(before.axis).name} "
+                        f"{step} window(s) earlier; axes must alternate")
+    if window.sync_tick <= before.sync_tick:
+        problems.append(f"{at}: sync tick {window.sync_tick} not after {before.sync_tick}")
+    return problems
+
 def check_sweeps(exchange: Exchange, period_tolerance: float = DEFAULT_PERIOD_TOLERANCE) -> CheckResult:
     """Sweeps: sensor count, period near nominal, ticks inside the period, axes alternating by index."""
     name = "sweeps"
@@ -231,16 +248,7 @@ def check_sweeps(exchange: Exchange, period_tolerance: float = DEFAULT_PERIOD_TO
             if problem:
                 problems.append(f"{at} sensor {i}: {problem}")
         key = (sweep.device, sweep.base_station)
-        before = previous.get(key)
-        if before is not None:
-            step = (sweep.sweep_index - before.sweep_index) & 0xFFFFFFFF
-            if not 0 < step < 0x80000000:
-                problems.append(f"{at}: sweep index {before.sweep_index}->{sweep.sweep_index} does not advance")
-            elif (sweep.axis != before.axis) != (step % 2 == 1):
-                problems.append(f"{at}: axis {Axis(sweep.axis).name} after {Axis(before.axis).name} "
-                                f"{step} sweep(s) earlier; axes must alternate")
-            if sweep.sync_tick <= before.sync_tick:
-                problems.append(f"{at}: sync tick {sweep.sync_tick} not after {before.sync_tick}")
+        problems += _window_order_problems(at, previous.get(key), sweep)
         previous[key] = sweep
     median = statistics.median(r.item.period_ticks for r in sweeps)
     return _result(name, description, problems,
@@ -365,16 +373,7 @@ def check_per_pulse(exchange: Exchange, period_tolerance: float = DEFAULT_PERIOD
         elif isinstance(item, SweepStart):
             starts += 1
             key = (item.device, item.base_station)
-            before = last_start.get(key)
-            if before is not None:
-                step = (item.sweep_index - before.sweep_index) & 0xFFFFFFFF
-                if not 0 < step < 0x80000000:
-                    problems.append(f"SweepStart {at}: index {before.sweep_index}->{item.sweep_index} does not advance")
-                elif (item.axis != before.axis) != (step % 2 == 1):
-                    problems.append(f"SweepStart {at}: axis {Axis(item.axis).name} {step} window(s) after "
-                                    f"{Axis(before.axis).name}; axes must alternate")
-                if item.sync_tick <= before.sync_tick:
-                    problems.append(f"SweepStart {at}: sync tick {item.sync_tick} not after {before.sync_tick}")
+            problems += _window_order_problems(f"SweepStart {at}", last_start.get(key), item)
             if nominal and abs(item.period_ticks - nominal) > period_tolerance * nominal:
                 problems.append(f"SweepStart {at}: period {item.period_ticks} ticks, nominal {nominal:.0f}")
             last_start[key] = item
