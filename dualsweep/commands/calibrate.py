@@ -8,11 +8,7 @@ import numpy as np
 
 from protocol import Constellation
 
-from host.calibrate import CAL_NAMES, CalibrationDataError, calibrate, observations, read_streams
-from host.calibrate.gauge import in_room
-from host.calibrate.problem import StationCalibration
-from host.calibrate.samples import broadcast_calibration
-from host.calibrate.writer import stations_toml, summary_lines
+from host.calibrate import CAL_NAMES
 from host.config import TIMINGS
 from host.geometry import rotation_from_quaternion
 from host.recording import RecordingReader
@@ -74,6 +70,10 @@ def register(subparsers) -> None:
 
 def calibrate_command(args) -> int:
     """Handler of `dualsweep calibrate`."""
+    # Imported here, not at the top: the solver needs scipy (0.4 s), which no other command should pay.
+    from host.calibrate import CalibrationDataError, calibrate, observations, read_streams
+    from host.calibrate.gauge import in_room
+    from host.calibrate.writer import stations_toml, summary_lines
     try:
         streams = read_streams(args.recording)
     except OSError as exc:
@@ -139,6 +139,9 @@ def _constellation(args) -> Constellation:
     return constellation_from_table(table)
 
 
-def _held(info) -> StationCalibration:
+def _held(info):
+    """The broadcast's rotor terms as the solver's StationCalibration (held fixed unless estimated)."""
+    from host.calibrate.problem import StationCalibration  # with the handler's imports: scipy
+    from host.calibrate.samples import broadcast_calibration
     cal = broadcast_calibration(info)
     return StationCalibration(cal.offset_r1, cal.offset_r2, cal.tilt)

@@ -29,11 +29,10 @@ from scipy.spatial.transform import Rotation
 
 from host.measurement import Calibration, predict_angles, wrap
 
+from .names import CAL_NAMES
 from .samples import Observations
 from .trajectory import Spline, evaluate
 
-CAL_NAMES = ("offset_r2_y", "tilt_az", "tilt_el", "phase_az", "phase_el",
-             "gib_sin_az", "gib_sin_el", "gib_cos_az", "gib_cos_el")
 # Which calibration parameters each axis' angles depend on.
 _AXIS_CAL = {0: ("tilt_az", "phase_az", "gib_sin_az", "gib_cos_az"),
              1: ("offset_r2_y", "tilt_el", "phase_el", "gib_sin_el", "gib_cos_el")}

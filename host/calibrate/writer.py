@@ -9,7 +9,7 @@ import numpy as np
 
 from host.geometry import quaternion_from_rotation
 
-from .problem import CAL_NAMES
+from .names import CAL_NAMES
 from .solve import CalibrationResult, StationEstimate
 
 
