@@ -32,11 +32,14 @@ class Chain:
         self.world = world
         self.boards = list(boards)
         self.now_ps = 0
+        # board i is the world's object i, whose id may be any (a world of some of a rig's objects)
+        self._slot = {obj.object_id: i for i, obj in enumerate(world.objects)}
 
     @classmethod
-    def for_rig(cls, rig, board_config=None, *, trace: bool = False) -> Chain:
-        """A rig's world and one board per object (``board_config`` instead of the rig's ``[board]``)."""
-        world = World(rig.world, rig.seed)
+    def for_rig(cls, rig, board_config=None, *, trace: bool = False, object_ids=None) -> Chain:
+        """A rig's world and one board per object (``board_config`` instead of the rig's ``[board]``;
+        ``object_ids``: only those objects, default all)."""
+        world = World(rig.world, rig.seed, object_ids=object_ids)
         return cls(world, [Board(board_config or rig.board, sensor_count=o.constellation.size, device_id=o.object_id,
                                  seed=rig.seed, nominal_rotor_hz=rig.world.rotor_rate_hz, trace=trace)
                            for o in world.objects])
@@ -46,8 +49,9 @@ class Chain:
         edges = self.world.advance(until_ps)
         per_object: list[list] = [[] for _ in self.boards]
         if self.boards:
+            slot = self._slot
             for edge in edges:
-                per_object[edge.object_id].append(edge)
+                per_object[slot[edge.object_id]].append(edge)
         packets = [board.advance(until_ps, mine) for board, mine in zip(self.boards, per_object)]
         self.now_ps = until_ps
         return Step(until_ps, edges, self.world.take_crossings(), packets)

@@ -87,9 +87,9 @@ def rotation_angle(Ra: np.ndarray, Rb: np.ndarray) -> float:
 class Evaluator:
     """Collects the host's poses and the world's crossings, and scores them."""
 
-    def __init__(self, world, boards, *, keep_records: bool = True) -> None:
+    def __init__(self, world, object_count: int, *, keep_records: bool = True) -> None:
         self.world = world
-        self.boards = boards
+        self.object_count = object_count
         # every PoseRecord when keep_records (experiments read them); a run of any length keeps only the
         # running figures below and a decimated sample for plots, and streams its records to listeners
         self.records: list[PoseRecord] | None = [] if keep_records else None
@@ -101,7 +101,7 @@ class Evaluator:
         # (object, station id, axis, sensor) → sorted ps: a per-pulse pose is one sensor's crossing
         self._sensor_crossings: dict[tuple[int, int, int, int], list[int]] = defaultdict(list)
         self._station_position = {bs.station_id: np.array(bs.position_m) for bs in world.config.base_stations}
-        self._frames: list[dict[int, object]] = [{} for _ in boards]  # per board: seq → FrameTrace
+        self._frames: list[dict[int, object]] = [{} for _ in range(object_count)]  # per board: seq → FrameTrace
         self.latencies = Quantiles()   # per laser crossing: crossing → its Sweep's bytes at the host
         self.recent_latencies: deque[float] = deque(maxlen=200)
         self.stages = {name: Quantiles() for name in STAGES}
@@ -138,11 +138,10 @@ class Evaluator:
             while frames and next(iter(frames.values())).delivered_ps < horizon:
                 del frames[next(iter(frames))]
 
-    def add_pose(self, output, arrival_ps: int, host_s: float, tick_hz: float) -> PoseRecord:
-        """Score one pose output of the host pipeline against the truth at its own instant."""
+    def add_pose(self, output, arrival_ps: int, host_s: float, t_ps: int) -> PoseRecord:
+        """Score one pose output of the host pipeline against the truth at its own instant ``t_ps`` (emulated
+        ps: the board's tick of the pose, through the board's crystal, ``Board.tick_to_ps``)."""
         est = output.estimate
-        board = self.boards[output.object_id]
-        t_ps = board.tick_to_ps(int(round(est.time_s * tick_hz)))
         R_true, p_true = self.world.pose_at(output.object_id, t_ps)
         p_est = np.asarray(est.position, float)
         R_est = np.asarray(est.rotation, float)
@@ -203,10 +202,11 @@ class Evaluator:
         self._count_by_calibration[record.calibrated] += 1
         return record
 
-    def summary(self, duration_s: float, wall_s: float, pipelines, seed: int) -> RunSummary:
-        """The run's figures; latency is per laser crossing, its stages are medians."""
+    def summary(self, duration_s: float, wall_s: float, stats, devices, seed: int) -> RunSummary:
+        """The run's figures from the host counters (host.pipeline.PipelineStats) and device ids of each
+        object's pipeline; latency is per laser crossing, its stages are medians."""
         n = self.pose_count
-        arrivals = [p.stats.calibration_arrival_s.get(d, math.nan) for p in pipelines for d in p.devices] or [math.nan]
+        arrivals = [s.calibration_arrival_s.get(d, math.nan) for s, ids in zip(stats, devices) for d in ids] or [math.nan]
         lat = self.latencies
         stages = {name: v.median() for name, v in self.stages.items()}
 
@@ -214,10 +214,10 @@ class Evaluator:
             return math.sqrt(sum_sq / count) if count else math.nan
 
         return RunSummary(
-            duration_s=duration_s, objects=len(self.boards),
-            frames_ok=sum(p.stats.frames_ok for p in pipelines),
-            frames_bad=sum(p.stats.frames_bad for p in pipelines),
-            poses=n, pose_rate_hz=n / duration_s / max(1, len(self.boards)) if duration_s > 0 else math.nan,
+            duration_s=duration_s, objects=self.object_count,
+            frames_ok=sum(s.frames_ok for s in stats),
+            frames_bad=sum(s.frames_bad for s in stats),
+            poses=n, pose_rate_hz=n / duration_s / max(1, self.object_count) if duration_s > 0 else math.nan,
             position_rmse_m=rms(self._error_sq), position_max_m=self._error_max if n else math.nan,
             orientation_rmse_rad=rms(self._rotation_sq),
             ambiguous_fraction=self._ambiguous / n if n else math.nan,

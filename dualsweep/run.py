@@ -7,20 +7,22 @@ wall clock and reported apart.
 """
 from __future__ import annotations
 
+import heapq
 import time
 from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
 
-from host.link import Chunk, SerialLink
-from host.pipeline import HostPipeline
+from emulator import World
+from host.pipeline import HostPipeline, PipelineStats
 
-from .chain import Chain, steps
+from .block import ObjectBlock
+from .chain import steps
 from .evaluation import Evaluator, RunSummary
 from .pacer import RealTimePacer
-from .ports import PtyPort
 from .rig import Rig
+from .workers import ProcessBlocks
 
 STEP_PS = 20_000_000_000  # 20 ms of emulated time per loop step; results do not depend on it (every stage runs event to event)
 
@@ -50,114 +52,136 @@ class Progress:
 
 
 class RigRun:
-    """One run of a rig: builds world, boards and host pipelines, and steps them in emulated time."""
+    """One run of a rig: builds world, boards and host pipelines, and steps them in emulated time;
+    ``workers`` > 1 spreads the objects over that many processes (dualsweep/workers.py), with the same
+    results."""
 
-    def __init__(self, rig: Rig, options: RunOptions) -> None:
+    def __init__(self, rig: Rig, options: RunOptions, workers: int = 1) -> None:
+        if workers < 1:
+            raise ValueError(f"workers = {workers}: allowed 1 or more")
+        if workers > 1 and options.pty:
+            raise ValueError("--pty runs every board in this process (each pty is paced to the wall clock "
+                             "here): use --workers 1 with --pty")
         self.rig = rig
         self.options = options
         # the latency split needs the Python firmware's frame trace; the ARM image does not report when it
         # queues a frame, so its runs give end-to-end latency without the split
         self._traced = rig.board.firmware == "model"
-        self.chain = Chain.for_rig(rig, trace=self._traced)
-        self.world, self.boards = self.chain.world, self.chain.boards
         self.pacer: RealTimePacer | None = None
-        # The host gets the rig's host section and the object's constellation (what a user tells
-        # `dualsweep track`); everything else, the base station's calibration too, only as bytes.
-        self.pipelines = [HostPipeline(obj.constellation, rig.host) for obj in self.world.objects]
-        self.evaluator = Evaluator(self.world, self.boards, keep_records=options.keep_records)
-        self._wall0 = time.perf_counter()
         self.listeners: list[Callable[[list], None]] = []  # called with each step's PoseRecords
         self.pose_listeners: list[Callable[[list], None]] = []  # ... with its host PoseOutputs, as `track` writes them
         self.byte_listeners: list[Callable[[int, int, bytes], None]] = []  # (object, arrival ps, bytes)
-        # --pty: each board writes into a pseudo-terminal and the host reads it with the SerialLink
-        # that serves real boards, so the kernel's tty layer and the host's reader thread are in the loop
-        self.ptys = [PtyPort(block=True) for _ in self.boards] if options.pty else []
-        self.links = [SerialLink(pty.path).start() for pty in self.ptys]
-        for index, pipeline in enumerate(self.pipelines):  # the emulated boards start in their configured stream
-            self._send(index, pipeline.connect(0.0), 0)
+        self._block: ObjectBlock | None = None
+        self._workers: ProcessBlocks | None = None
+        if workers > 1 and len(rig.world.objects) > 1:
+            # every block's bytes come back only if someone listens to them: they are most of a step's data
+            self._workers = ProcessBlocks(rig, workers, trace=self._traced, keep_bytes=True)
+            self.world = World(rig.world, rig.seed)  # the truth, for scoring only: never advanced
+        else:
+            self._block = ObjectBlock(rig, trace=self._traced, keep_bytes=True, pty=options.pty)
+            self.world = self._block.world
+        self._stats: list = [PipelineStats() for _ in rig.world.objects]
+        self._devices: list = [() for _ in rig.world.objects]
+        self.evaluator = Evaluator(self.world, len(rig.world.objects), keep_records=options.keep_records)
+        self._wall0 = time.perf_counter()
+        self.now_ps = 0  # how far the run has got, in emulated picoseconds
 
     @property
-    def now_ps(self) -> int:
-        """How far the run has got, in emulated picoseconds."""
-        return self.chain.now_ps
+    def block(self) -> ObjectBlock:
+        """The objects' boards and host pipelines, when they run in this process (workers = 1)."""
+        if self._block is None:
+            raise AttributeError("the boards and host pipelines run in worker processes (workers > 1)")
+        return self._block
 
-    def _send(self, index: int, data: bytes, time_ps: int) -> None:
-        if not data:
-            return
-        if self.links:
-            self.links[index].write(data)
-        else:
-            self.chain.write(index, time_ps, data)
+    @property
+    def boards(self) -> list:
+        """The objects' boards (workers = 1)."""
+        return self.block.boards
+
+    @property
+    def pipelines(self) -> list:
+        """The objects' host pipelines (workers = 1)."""
+        return self.block.pipelines
+
+    @property
+    def host_stations(self) -> dict:
+        """The base stations the host has a pose for ({id: StationPose}): its configuration's, the same for
+        every object's pipeline (the live view draws them)."""
+        if self._block is not None:
+            return self._block.pipelines[0].stations
+        return HostPipeline(self.world.objects[0].constellation, self.rig.host).stations
+
+    @property
+    def stats(self) -> list:
+        """Each object's host counters (host.pipeline.PipelineStats) as of the last step."""
+        return self._stats
 
     def step(self, until_ps: int) -> list:
         """Advance everything to ``until_ps``; returns the scored poses (PoseRecord) produced."""
-        step = self.chain.advance(until_ps)
-        self.evaluator.add_crossings(step.crossings)
+        blocks = self._workers.step(until_ps) if self._workers else [self._block.step(until_ps)]
+        self.now_ps = until_ps
+        evaluator = self.evaluator
+        if len(blocks) == 1:
+            evaluator.add_crossings(blocks[0].crossings)
+        else:  # in the time order one world gives (objects apart, each block's are its own objects')
+            evaluator.add_crossings(list(heapq.merge(*(b.crossings for b in blocks),
+                                                     key=lambda c: (c.time_ps, c.object_id, c.sensor))))
         produced = []  # PoseRecords
         poses = []     # the host's PoseOutputs
-        for index, (board, pipeline) in enumerate(zip(self.boards, self.pipelines)):
-            chunks = step.packets[index]
-            if self._traced:
-                self.evaluator.add_frame_trace(index, board.take_frame_trace())
-            if self.ptys:
-                chunks = self._through_pty(index, chunks, until_ps)
-            for arrival_ps, data in chunks:
-                for listener in self.byte_listeners:
-                    listener(index, arrival_ps, data)
-                start = time.perf_counter()
-                outputs = pipeline.feed(data, arrival_ps * 1e-12)
-                host_s = time.perf_counter() - start
-                poses += outputs
-                for out in outputs:
-                    produced.append(self.evaluator.add_pose(out, arrival_ps, host_s,
-                                                            pipeline.devices[out.object_id].tick_hz))
-                self._send(index, pipeline.outgoing(), arrival_ps)
+        for block in blocks:
+            for obj in block.objects:
+                if self._traced:
+                    evaluator.add_frame_trace(obj.index, obj.frame_trace)
+                for chunk in obj.chunks:
+                    for listener in self.byte_listeners:
+                        listener(obj.index, chunk.arrival_ps, chunk.data)
+                    poses += chunk.outputs
+                    for out, t_ps in zip(chunk.outputs, chunk.times_ps):
+                        produced.append(evaluator.add_pose(out, chunk.arrival_ps, chunk.host_s, t_ps))
+            first = block.objects[0].index if block.objects else 0
+            self._stats[first:first + len(block.stats)] = block.stats
+            self._devices[first:first + len(block.devices)] = block.devices
         for listener in self.listeners:
             listener(produced)
         for listener in self.pose_listeners:
             listener(poses)
         return produced
 
-    def _through_pty(self, index: int, chunks, until_ps: int) -> list:
-        """Write the board's packets into its pty when their time comes; return what the host read, its
-        arrival mapped back to emulated time (the run is paced, so wall time since start is emulated time)."""
-        pty = self.ptys[index]
-        for arrival_ps, data in chunks:
-            self.pacer.wait_until(arrival_ps)
-            pty.write(data)
-        commands = pty.read()
-        if commands:
-            self.chain.write(index, until_ps, commands)
-        mono0 = self._mono0_ns
-        return [(max(0, (c.mono_ns - mono0) * 1000), c.data) for c in self.links[index].drain()
-                if isinstance(c, Chunk)]
+    def write(self, index: int, time_ps: int, data: bytes) -> None:
+        """Host-to-board bytes for object ``index``'s board (workers = 1)."""
+        self.block.chain.write(index, time_ps, data)
 
     def close(self) -> None:
-        """Release the pseudo-terminals, if any."""
-        for link in self.links:
-            link.close()
-        for pty in self.ptys:
-            pty.close()
+        """Stop the worker processes and release the pseudo-terminals, if any."""
+        if self._workers is not None:
+            self._workers.close()
+        if self._block is not None:
+            self._block.close()
 
     def run(self, on_progress: Callable[[Progress], None] | None = None,
             stop: Callable[[], bool] = lambda: False) -> RunSummary:
         """Run for the options' duration (or until ``stop()``), paced to the wall clock if asked; returns the summary."""
         end_ps = int(round(self.options.duration_s * 1e12))
         wall0 = self._wall0 = time.perf_counter()
-        self._mono0_ns = time.monotonic_ns()
-        if self.options.realtime or self.ptys:
+        if self._workers is not None:
+            self._workers.start_clock()
+        else:
+            self._block.start_clock()
+        if self.options.realtime or self.options.pty:
             self.pacer = RealTimePacer(clock=time.perf_counter)
+            if self._block is not None:
+                self._block.pacer = self.pacer
         progress = Progress(duration_s=self.options.duration_s)
         next_report = 0.0
-        for until_ps in steps(self.chain, end_ps, STEP_PS, self.pacer, stop=stop):
+        for until_ps in steps(self, end_ps, STEP_PS, self.pacer, stop=stop):
             self.step(until_ps)
             wall = time.perf_counter() - wall0
             if on_progress and (wall >= next_report or self.now_ps >= end_ps):
                 next_report = wall + 0.2
                 progress.emulated_s = self.now_ps * 1e-12
                 progress.poses = self.evaluator.pose_count
-                progress.frames_ok = sum(p.stats.frames_ok for p in self.pipelines)
-                progress.frames_bad = sum(p.stats.frames_bad for p in self.pipelines)
+                progress.frames_ok = sum(s.frames_ok for s in self._stats)
+                progress.frames_bad = sum(s.frames_bad for s in self._stats)
                 progress.last_error_m = self.evaluator.last_error_m
                 progress.wall_s = wall
                 progress.lag_s = self.pacer.lag_s if self.pacer else float("nan")
@@ -167,11 +191,11 @@ class RigRun:
     def summary(self) -> RunSummary:
         """The figures of what has run so far."""
         wall = time.perf_counter() - self._wall0
-        return self.evaluator.summary(self.now_ps * 1e-12, wall, self.pipelines, self.rig.seed)
+        return self.evaluator.summary(self.now_ps * 1e-12, wall, self._stats, self._devices, self.rig.seed)
 
     def live_stats(self) -> dict:
         """Figures for the live view's side panel."""
-        stats = [p.stats for p in self.pipelines]
+        stats = self._stats
         return {"pose_rate_hz": sum(s.pose_rate_hz for s in stats) / max(1, len(stats)),
                 "residual_rad": stats[0].last_residual if stats else float("nan"),
                 "frames_ok": sum(s.frames_ok for s in stats), "frames_bad": sum(s.frames_bad for s in stats),

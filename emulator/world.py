@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Sequence
 
 import numpy as np
 import simpy
@@ -144,13 +145,21 @@ class _Light:
 class World:
     """The emulated world of 1..4 base stations and their tracked objects (see module docstring)."""
 
-    def __init__(self, config: WorldConfig, seed: int):
+    def __init__(self, config: WorldConfig, seed: int, object_ids: Sequence[int] | None = None):
+        """The world of ``config``; ``object_ids``: only these of its objects (default all). Each object's
+        light depends on no other's, so a world of some objects gives them the same edges as the whole one
+        (how `dualsweep run --workers` spreads objects over processes)."""
         self.config, self.seed = config, seed
         self.env = simpy.Environment()
         self.stations = self._build_stations(config, seed)
         self.timeline = self.stations[0].timeline
         self.rotor_period_ps = round(1e12 / config.rotor_rate_hz)
-        self.objects = [_Object(i, oc, seed, len(self.stations)) for i, oc in enumerate(config.objects)]
+        ids = range(len(config.objects)) if object_ids is None else object_ids
+        if not all(0 <= i < len(config.objects) for i in ids) or len(set(ids)) != len(ids):
+            raise ValueError(f"object_ids {list(ids)}: allowed distinct indices 0..{len(config.objects) - 1} "
+                             f"of the config's objects")
+        self.objects = [_Object(i, config.objects[i], seed, len(self.stations)) for i in ids]
+        self._object = {obj.object_id: obj for obj in self.objects}
         fe = config.front_end
         self._gain = fe.transimpedance_ohm * fe.responsivity_a_w * fe.area_m2    # V per W/m^2
         self._v_hi, self._v_lo = fe.threshold_v + fe.hysteresis_v / 2, fe.threshold_v - fe.hysteresis_v / 2
@@ -222,7 +231,7 @@ class World:
 
     def pose_at(self, object_id: int, time_ps: int) -> tuple[np.ndarray, np.ndarray]:
         """Ground-truth pose of an object in the room frame: (R (3, 3) object->room, p (3,))."""
-        rot, p = self.objects[object_id].trajectory.pose(np.array([time_ps * 1e-12]))
+        rot, p = self._object[object_id].trajectory.pose(np.array([time_ps * 1e-12]))
         return np.array(rot[0]), np.array(p[0])
 
     @property

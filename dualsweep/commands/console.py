@@ -81,12 +81,13 @@ class Console:
         self._clear()
 
 
-def view_stations(pipeline) -> list:
-    """The live view's base stations: those the host pipeline has a pose for (room frame)."""
+def view_stations(stations: dict) -> list:
+    """The live view's base stations: those the host has a pose for ({id: StationPose}, room frame;
+    a HostPipeline's ``stations``)."""
     from host.view import scene_stations
 
     return scene_stations([{"id": k, "position_m": v.position, "orientation": v.orientation}
-                           for k, v in sorted(pipeline.stations.items())])
+                           for k, v in sorted(stations.items())])
 
 
 def start_view(port: int, constellations: dict, base_stations: list | None = None):

@@ -31,6 +31,8 @@ def register(sub) -> None:
     p.add_argument("--seed", type=cli_errors.seed, default=None, help="override the rig's seed")
     p.add_argument("--objects", type=cli_errors.integer(1, 1000), default=None, metavar="K",
                    help="track K objects (copies of the rig's objects, spread apart)")
+    p.add_argument("--workers", type=cli_errors.integer(1, 64), default=1, metavar="N",
+                   help="spread the objects over N processes (default 1); the results are the same")
     p.add_argument("--realtime", action="store_true", help="pace the run to the wall clock")
     cli_errors.add_firmware_option(p)
     p.add_argument("--pty", action="store_true",
@@ -73,9 +75,13 @@ def run_command(args: argparse.Namespace) -> int:
         return fail("run", str(exc))
     except OSError as exc:
         return fail("run", f"cannot write {exc.filename}: {exc.strerror}")
+    if args.pty and args.workers > 1:
+        outputs.close()
+        return fail("run", "--pty runs every board in this process, each pty paced to the wall clock here: "
+                           "use it with --workers 1")
     try:
         runner = RigRun(rig, RunOptions(duration_s=args.duration, realtime=args.realtime, pty=args.pty,
-                                        keep_records=False))
+                                        keep_records=False), workers=args.workers)
     except (UnicornMissing, ImageError) as exc:  # --firmware arm without the engine, the toolchain or an image
         outputs.close()
         return fail("run", str(exc))
@@ -90,7 +96,7 @@ def run_command(args: argparse.Namespace) -> int:
             runner.listeners.append(poses_csv.write)
         if args.view:
             view = start_view(args.view_port, {o.object_id: o.constellation for o in runner.world.objects},
-                              view_stations(runner.pipelines[0]))
+                              view_stations(runner.host_stations))
             runner.listeners.append(lambda records: _publish(view, runner, records))
     except BaseException:
         runner.close()

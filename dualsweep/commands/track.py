@@ -321,7 +321,7 @@ def track_command(args) -> int:
         pipeline = HostPipeline(constellation, config)
         session = _Session(pipeline, writer, console, recorder, link)
         if args.view:
-            session.view_stations = view_stations(pipeline)
+            session.view_stations = view_stations(pipeline.stations)
             session.view = start_view(args.view_port, {}, session.view_stations)
             session.view_constellation = constellation
         console.say(f"tracking {args.port} at {args.baud} baud with constellation {constellation.name!r} "

@@ -7,7 +7,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-import dualsweep.run
+import dualsweep.block
 from dualsweep.rig import load_rig
 from dualsweep.run import RigRun, RunOptions
 from host.config import HostConfig
@@ -53,7 +53,7 @@ def test_host_objects_are_built_from_the_host_section_and_the_byte_stream_alone(
             built.append((args, kwargs))
             super().__init__(*args, **kwargs)
 
-    monkeypatch.setattr(dualsweep.run, "HostPipeline", Spy)
+    monkeypatch.setattr(dualsweep.block, "HostPipeline", Spy)
     RigRun(paper, RunOptions(duration_s=0.1))
     (args, kwargs), = built
     # the object's constellation, as a user names it to `dualsweep track`, and the [host] section

@@ -44,7 +44,7 @@ def test_a_per_crossing_pose_is_scored_from_its_own_crossing():
     world = World(rig.world, rig.seed)
     world.advance(int(1.0e12))
     crossings = world.take_crossings()
-    evaluator = Evaluator(world, [SimpleNamespace(tick_to_ps=lambda tick: tick * 1000)])
+    evaluator = Evaluator(world, 1)
     evaluator.add_crossings(crossings)
     sweep = sorted((c for c in crossings if c.axis == 1 and 5e11 < c.time_ps < 5.5e11), key=lambda c: c.time_ps)
     assert len(sweep) == 3
@@ -57,10 +57,10 @@ def test_a_per_crossing_pose_is_scored_from_its_own_crossing():
     def output(sensor):
         return SimpleNamespace(estimate=estimate, object_id=0, axis=1, seq=9, seen=(False, False, True),
                                calibrated=False, station=0, stations=(0,), sensor=sensor)
-    record = evaluator.add_pose(output(last.sensor), arrival, 0.0, 1e9)
+    record = evaluator.add_pose(output(last.sensor), arrival, 0.0, int(round(estimate.time_s * 1e9)) * 1000)
     assert record.latency_s == pytest.approx(0.9e-3) and record.sensor == last.sensor
     assert evaluator.latencies.percentile(50) == pytest.approx(0.9e-3)   # one crossing counted, not three
-    whole = evaluator.add_pose(output(None), arrival, 0.0, 1e9)
+    whole = evaluator.add_pose(output(None), arrival, 0.0, int(round(estimate.time_s * 1e9)) * 1000)
     assert whole.latency_s == pytest.approx((arrival - sweep[0].time_ps) * 1e-12)
 
 

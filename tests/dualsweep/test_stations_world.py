@@ -88,7 +88,7 @@ def test_a_pose_is_scored_against_its_own_stations_crossings():
     world = World(rig.world, rig.seed)
     world.advance(int(1.0e12))
     crossings = world.take_crossings()
-    evaluator = Evaluator(world, [SimpleNamespace(tick_to_ps=lambda tick: tick * 1000)])
+    evaluator = Evaluator(world, 1)
     evaluator.add_crossings(crossings)
     target = next(c for c in crossings if c.station == 1 and c.axis == 0 and c.time_ps > 5e11)
     window = world.rotor_period_ps // 8
@@ -96,12 +96,12 @@ def test_a_pose_is_scored_against_its_own_stations_crossings():
     others = [c.time_ps for c in crossings if c.station == 0 and c.axis == 0 and abs(c.time_ps - target.time_ps) <= window]
     assert not others                       # time division: station 0 is dark in station 1's turn
     arrival = target.time_ps + 30_000_000_000
-    # board ticks of 1 ns: the evaluator maps time_s back with tick_to_ps(round(time_s * 1e9))
+    # board ticks of 1 ns: the pose's instant is tick_to_ps(round(time_s * 1e9))
     estimate = SimpleNamespace(time_s=target.time_ps / 1000 / 1e9, position=(0.0, 0.0, 1.0), rotation=np.eye(3),
                                quaternion=(1.0, 0.0, 0.0, 0.0), ambiguous=False, flags=0, rms_residual=0.0)
     output = SimpleNamespace(estimate=estimate, object_id=0, axis=0, seq=7, seen=(True, True, True),
                              calibrated=False, station=1, stations=(0, 1))
-    record = evaluator.add_pose(output, arrival, 0.0, 1e9)
+    record = evaluator.add_pose(output, arrival, 0.0, int(round(estimate.time_s * 1e9)) * 1000)
     assert record.latency_s == pytest.approx((arrival - min(mine)) * 1e-12)
     R_true, p_true = world.pose_at(0, target.time_ps // 1000 * 1000)
     assert record.range_m == pytest.approx(math.dist(p_true, rig.world.base_stations[1].position_m))
