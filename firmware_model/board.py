@@ -2,9 +2,18 @@
 
 Comparator edges in (emulated picoseconds), bytes with their arrival time at the host out; optionally
 (evaluation only) a trace of when each frame passed each stage on the way.
+
+With ``[board] firmware = "model"`` the chip and firmware run in one of two engines that give the same
+bytes, times, frame trace and handler cycles: the native one (firmware_model/native: chip.py's event
+model in C around the C firmware core, one C call per advance) or the pure-Python Chip + Firmware.
+``Board(..., native=None)`` (the default) takes the native engine when its extension was built and the
+environment variable DUALSWEEP_PURE_PYTHON is not "1"; ``native=True`` requires it, ``native=False``
+runs Python (whose ``board.firmware`` and ``board.chip`` are the full Python objects; the native
+board's are read-only views of the counters and registers).
 """
 from __future__ import annotations
 
+import os
 from collections import deque
 from dataclasses import dataclass
 from fractions import Fraction
@@ -19,12 +28,28 @@ from .config import BoardConfig
 from .crystal import Crystal
 from .firmware import Firmware
 from .firmware_params import FirmwareParams
+from .native.board_engine import BoardEngine, ChipView, FirmwareView, available as native_available
 from .sync_spec import build_sync_spec
 
 STREAM_BOARD = 41  # this stage's random stream number (docs/architecture.md, "Units and time")
 # NVIC priorities the C firmware compiles in (firmware/hw/hw.h), as [board] keys
 IMAGE_PRIORITIES = {"timer_irq_priority": 1, "gpio_irq_priority": 1, "uart_irq_priority": 3}
 HOST_BUFFER_BYTES = 128  # the bridge's host-to-UART buffer (the FT232R's 128-byte transmit buffer)
+PURE_PYTHON_ENV = "DUALSWEEP_PURE_PYTHON"  # "1": never the native engine
+
+
+def use_native(config: BoardConfig, native: bool | None) -> bool:
+    """Whether a Board runs the native engine: ``native`` if given (True needs the model firmware and the
+    built extension), else when both are there and DUALSWEEP_PURE_PYTHON is not "1"."""
+    if native is None:
+        return config.firmware == "model" and native_available() and os.environ.get(PURE_PYTHON_ENV) != "1"
+    if native and config.firmware != "model":
+        raise ValueError(f"Board(native=True) runs the model firmware; [board] firmware = {config.firmware!r} "
+                         f"runs the ARM image (use native=None or False)")
+    if native and not native_available():
+        raise ValueError("Board(native=True): the native board engine is not built (python "
+                         "firmware_model/native/build.py, or pip install with a C compiler); use native=None")
+    return bool(native)
 
 
 @dataclass(frozen=True)
@@ -45,7 +70,7 @@ class Board:
     """The LPC1313 board of one tracked object, run event to event in exact PCLK cycles."""
 
     def __init__(self, config: BoardConfig, *, sensor_count: int, device_id: int, seed: int,
-                 nominal_rotor_hz: float, trace: bool = False) -> None:
+                 nominal_rotor_hz: float, trace: bool = False, native: bool | None = None) -> None:
         if not 1 <= sensor_count <= MAX_SENSORS:
             raise ValueError(f"sensor_count = {sensor_count}: the board takes 1..{MAX_SENSORS} sensors "
                              f"(4 timer captures + 12 GPIO pins)")
@@ -63,7 +88,14 @@ class Board:
         self.crystal = Crystal(config.pclk_hz, error_ppm, config.drift_ppm, config.drift_period_s, phase)
         tick_hz = config.pclk_hz // (config.prescaler + 1)
         period_ticks, rotor_rate_mhz = round(tick_hz / nominal_rotor_hz), round(nominal_rotor_hz * 1000)
-        if config.firmware == "model":
+        self.engine: BoardEngine | None = None  # the native chip and firmware, when they run
+        if use_native(config, native):
+            self.engine = BoardEngine(config, FirmwareParams.for_board(
+                config, sensor_count=sensor_count, device_id=device_id, period_ticks=period_ticks,
+                rotor_rate_mhz=rotor_rate_mhz), jitter_seed, trace)
+            self.firmware = FirmwareView(self.engine, sensor_count)
+            self.chip = ChipView(self.engine)
+        elif config.firmware == "model":
             self.firmware = Firmware(config, sensor_count=sensor_count, device_id=device_id,
                                      period_ticks=period_ticks, rotor_rate_mhz=rotor_rate_mhz,
                                      spec=build_sync_spec(tick_hz))
@@ -86,7 +118,8 @@ class Board:
         self._line_bytes = self._host_bytes = 0
         if trace:
             self._done = []
-            self.firmware.trace = []
+            if self.engine is None:
+                self.firmware.trace = []
 
     @property
     def crystal_ppm(self) -> float:
@@ -111,7 +144,7 @@ class Board:
         return the USB packets (arrival ps at the host, data) that reach the host before until_ps."""
         if until_ps < self.now_ps:
             raise ValueError(f"advance(until_ps={until_ps}): time only moves forward (now {self.now_ps})")
-        crystal, chip = self.crystal, self.chip
+        crystal, chip, engine = self.crystal, self.chip, self.engine
         if edges:
             times = [e.time_ps for e in edges]
             sensors = [e.sensor for e in edges]
@@ -123,23 +156,36 @@ class Board:
                 bad = next(s for s in sensors if not 0 <= s < self.sensor_count)
                 raise ValueError(f"edge of sensor {bad}: this board has {self.sensor_count} sensors")
             # sampled at the next PCLK edge
-            chip.pin_changes(sensors, [c + 1 for c in crystal.cycles_at(times)],
-                             [1 if e.rising else 0 for e in edges])
-        chip.run(crystal.cycle_at(until_ps - 1) + 1 if until_ps > 0 else 0)
+            cycles = [c + 1 for c in crystal.cycles_at(times)]
+            levels = [1 if e.rising else 0 for e in edges]
+        else:
+            sensors = cycles = levels = ()
+        until = crystal.cycle_at(until_ps - 1) + 1 if until_ps > 0 else 0
+        if engine is not None:
+            engine.advance(sensors, cycles, levels, until)
+            chunks = engine.tx_chunks()
+            queued = engine.trace() if self._done is not None else ()
+            scale, byte_sub = engine.scale, engine.byte_sub
+        else:
+            if sensors:
+                chip.pin_changes(sensors, cycles, levels)
+            chip.run(until)
+            chunks = chip.tx_chunks
+            queued = self.firmware.trace
+            scale, byte_sub = chip.tx.scale, chip.tx.byte_sub
         self.now_ps = until_ps
         bridge = self.bridge
         tracing = self._done is not None
         if tracing:
-            self._trace_queued()
-        tx = chip.tx
-        scale, byte_sub = tx.scale, tx.byte_sub
-        for start_sub, data in chip.tx_chunks:
+            self._trace_queued(queued)
+        for start_sub, data in chunks:
             # each stop bit and the first start bit at the PCLK edge it falls on (rounded up)
             times = crystal.spaced_edges_ps(start_sub, byte_sub, scale, len(data))
             bridge.push(times, data)
             if tracing:
                 self._trace_line(crystal.edge_ps(-(-start_sub // scale)), times)
-        chip.tx_chunks.clear()
+        if engine is None:
+            chip.tx_chunks.clear()
         packets = bridge.release(until_ps)
         if tracing:
             self._trace_delivered(packets)
@@ -155,12 +201,13 @@ class Board:
     # Records are [seq, type, window close ps, queued ps, first byte index, last byte index, first start ps,
     # last end ps]; bytes reach the line and the host in the order they were queued, so a frame is
     # found by its byte indices in the TX stream.
-    def _trace_queued(self) -> None:
+    def _trace_queued(self, queued) -> None:
         edge_ps = self.crystal.edge_ps
-        for seq, kind, window_end, x, first, length in self.firmware.trace:
+        for seq, kind, window_end, x, first, length in queued:
             close = self.tick_to_ps(window_end) if window_end >= 0 else None
             self._open.append([seq, kind, close, edge_ps(x), first, first + length - 1, None, None])
-        self.firmware.trace.clear()
+        if self.engine is None:
+            queued.clear()
 
     def _trace_line(self, start_ps: int, ends_ps: list[int]) -> None:
         begin = self._line_bytes
