@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
-from protocol import StreamMode
+from protocol import MessageType, StreamMode
 
 from ..config import BoardConfig
 from ..firmware_params import FirmwareParams
@@ -94,10 +94,11 @@ class BoardEngine:
         return chunks
 
     def trace(self) -> list[tuple[int, int, int, int, int, int]]:
-        """The last advance's queued frames: (seq, type, window end tick or -1, queued cycle, first byte, length)."""
+        """The last advance's queued frames: (seq, type, window end tick or -1, queued cycle, first byte, length),
+        the type a protocol.MessageType as the Python firmware's."""
         out = self._out
         words = ffi.unpack(out.trace, 6 * out.traces) if out.traces else []
-        return [tuple(words[i:i + 6]) for i in range(0, len(words), 6)]
+        return [(words[i], MessageType(words[i + 1]), *words[i + 2:i + 6]) for i in range(0, len(words), 6)]
 
     def rx_byte(self, cycle: int, value: int) -> None:
         """A byte from the host completes its stop bit at ``cycle``."""

@@ -260,10 +260,10 @@ def python_state(fw) -> dict[str, int]:
 
 def native_board(config, *, sensor_count: int, device_id: int, seed: int, nominal_rotor_hz: float,
                  trace: bool = False, lib: ctypes.CDLL | None = None) -> Board:
-    """A Board whose firmware is the native C core (Board builds the Python one; it is swapped before boot);
-    ``lib``: a library() built with other buffer sizes."""
+    """A Board whose firmware is the native C core on the Python chip (Board builds the Python one; it is
+    swapped before boot); ``lib``: a library() built with other buffer sizes."""
     board = Board(config, sensor_count=sensor_count, device_id=device_id, seed=seed,
-                  nominal_rotor_hz=nominal_rotor_hz, trace=trace)
+                  nominal_rotor_hz=nominal_rotor_hz, trace=trace, native=False)
     py = board.firmware
     native = NativeFirmware(config, sensor_count=sensor_count, device_id=device_id,
                             period_ticks=py.period_nominal, rotor_rate_mhz=py.rotor_rate_mhz, lib=lib)
