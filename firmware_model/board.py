@@ -92,7 +92,7 @@ class Board:
         if use_native(config, native):
             self.engine = BoardEngine(config, FirmwareParams.for_board(
                 config, sensor_count=sensor_count, device_id=device_id, period_ticks=period_ticks,
-                rotor_rate_mhz=rotor_rate_mhz), jitter_seed, trace)
+                rotor_rate_mhz=rotor_rate_mhz), jitter_seed, trace, self.crystal)
             self.firmware = FirmwareView(self.engine, sensor_count)
             self.chip = ChipView(self.engine)
         elif config.firmware == "model":
@@ -108,7 +108,8 @@ class Board:
             self.chip = _arm_chip(config, FirmwareParams.for_board(
                 config, sensor_count=sensor_count, device_id=device_id, period_ticks=period_ticks,
                 rotor_rate_mhz=rotor_rate_mhz))
-        self.bridge = UsbBridge(config.usb_latency_timer_ms, config.usb_packet_bytes)
+        # the Python path's USB bridge (the native engine has its own)
+        self.bridge = UsbBridge(config.usb_latency_timer_ms, config.usb_packet_bytes) if self.engine is None else None
         self._host_byte_ps = Fraction(10 * 10**12, config.baud)  # the bridge sends at the requested rate
         self._host_line_free = Fraction(0)
         self.now_ps = 0
@@ -144,52 +145,63 @@ class Board:
         return the USB packets (arrival ps at the host, data) that reach the host before until_ps."""
         if until_ps < self.now_ps:
             raise ValueError(f"advance(until_ps={until_ps}): time only moves forward (now {self.now_ps})")
-        crystal, chip, engine = self.crystal, self.chip, self.engine
+        if self.engine is not None:
+            return self._advance_native(until_ps, edges)
+        crystal, chip = self.crystal, self.chip
         if edges:
             times = [e.time_ps for e in edges]
             sensors = [e.sensor for e in edges]
             if not (self.now_ps <= times[0] and times[-1] < until_ps and all(map(le, times, times[1:]))):
-                bad = next(t for t, prev in zip(times, [self.now_ps] + times)
-                           if not prev <= t < until_ps)
-                raise ValueError(f"edge at {bad} ps is outside [{self.now_ps}, {until_ps}) or out of order")
+                self._bad_time(times, until_ps)
             if not (0 <= min(sensors) and max(sensors) < self.sensor_count):
-                bad = next(s for s in sensors if not 0 <= s < self.sensor_count)
-                raise ValueError(f"edge of sensor {bad}: this board has {self.sensor_count} sensors")
+                self._bad_sensor(edges)
             # sampled at the next PCLK edge
-            cycles = [c + 1 for c in crystal.cycles_at(times)]
-            levels = [1 if e.rising else 0 for e in edges]
-        else:
-            sensors = cycles = levels = ()
-        until = crystal.cycle_at(until_ps - 1) + 1 if until_ps > 0 else 0
-        if engine is not None:
-            engine.advance(sensors, cycles, levels, until)
-            chunks = engine.tx_chunks()
-            queued = engine.trace() if self._done is not None else ()
-            scale, byte_sub = engine.scale, engine.byte_sub
-        else:
-            if sensors:
-                chip.pin_changes(sensors, cycles, levels)
-            chip.run(until)
-            chunks = chip.tx_chunks
-            queued = self.firmware.trace
-            scale, byte_sub = chip.tx.scale, chip.tx.byte_sub
+            chip.pin_changes(sensors, [c + 1 for c in crystal.cycles_at(times)],
+                             [1 if e.rising else 0 for e in edges])
+        chip.run(crystal.cycle_at(until_ps - 1) + 1 if until_ps > 0 else 0)
         self.now_ps = until_ps
         bridge = self.bridge
         tracing = self._done is not None
         if tracing:
-            self._trace_queued(queued)
-        for start_sub, data in chunks:
+            self._trace_queued()
+        tx = chip.tx
+        scale, byte_sub = tx.scale, tx.byte_sub
+        for start_sub, data in chip.tx_chunks:
             # each stop bit and the first start bit at the PCLK edge it falls on (rounded up)
             times = crystal.spaced_edges_ps(start_sub, byte_sub, scale, len(data))
             bridge.push(times, data)
             if tracing:
                 self._trace_line(crystal.edge_ps(-(-start_sub // scale)), times)
-        if engine is None:
-            chip.tx_chunks.clear()
+        chip.tx_chunks.clear()
         packets = bridge.release(until_ps)
         if tracing:
             self._trace_delivered(packets)
         return packets
+
+    def _advance_native(self, until_ps: int, edges: Sequence) -> list[tuple[int, bytes]]:
+        """advance() in the native engine: chip, UART line, bridge and trace in one call."""
+        if edges:
+            times = [e.time_ps for e in edges]
+            codes = [e.sensor * 2 + (1 if e.rising else 0) for e in edges]  # sensor and level in one word
+            if not (self.now_ps <= times[0] and times[-1] < until_ps and all(map(le, times, times[1:]))):
+                self._bad_time(times, until_ps)
+            if not (0 <= min(codes) and max(codes) < 2 * self.sensor_count):  # code >= 0 iff sensor >= 0
+                self._bad_sensor(edges)
+        else:
+            times = codes = ()
+        packets, done = self.engine.advance(times, codes, until_ps)
+        self.now_ps = until_ps
+        if self._done is not None and done:
+            self._done += [FrameTrace(*d) for d in done]
+        return packets
+
+    def _bad_time(self, times: list[int], until_ps: int) -> None:
+        bad = next(t for t, prev in zip(times, [self.now_ps] + times) if not prev <= t < until_ps)
+        raise ValueError(f"edge at {bad} ps is outside [{self.now_ps}, {until_ps}) or out of order")
+
+    def _bad_sensor(self, edges: Sequence) -> None:
+        bad = next(e.sensor for e in edges if not 0 <= e.sensor < self.sensor_count)
+        raise ValueError(f"edge of sensor {bad}: this board has {self.sensor_count} sensors")
 
     def take_frame_trace(self) -> list[FrameTrace]:
         """The frames that have reached the host since the last call, in the order sent (Board(trace=True))."""
@@ -201,13 +213,12 @@ class Board:
     # Records are [seq, type, window close ps, queued ps, first byte index, last byte index, first start ps,
     # last end ps]; bytes reach the line and the host in the order they were queued, so a frame is
     # found by its byte indices in the TX stream.
-    def _trace_queued(self, queued) -> None:
+    def _trace_queued(self) -> None:
         edge_ps = self.crystal.edge_ps
-        for seq, kind, window_end, x, first, length in queued:
+        for seq, kind, window_end, x, first, length in self.firmware.trace:
             close = self.tick_to_ps(window_end) if window_end >= 0 else None
             self._open.append([seq, kind, close, edge_ps(x), first, first + length - 1, None, None])
-        if self.engine is None:
-            queued.clear()
+        self.firmware.trace.clear()
 
     def _trace_line(self, start_ps: int, ends_ps: list[int]) -> None:
         begin = self._line_bytes

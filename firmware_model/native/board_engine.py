@@ -1,7 +1,9 @@
 """Python face of the native board engine (engine.c through the cffi extension ``_board``).
 
-``BoardEngine`` is the Python ``Chip`` + ``Firmware`` of one board in one object: pin changes in, TX
-chunks (first start bit in TxLine sub-cycles, bytes) and frame-trace records out, per advance one C call.
+``BoardEngine`` is the Python ``Chip`` + ``Firmware`` + UART line + ``UsbBridge`` + frame trace of one
+board in one object: comparator edges (ps) in, USB packets and delivered FrameTraces out, one C call per
+advance (FrameTrace's fields as tuples: board.py makes them). The crystal's segment frequencies come from the board's Python ``Crystal``, so the integers
+are its own.
 ``FirmwareView`` and ``ChipView`` give the counters and registers code and tests read from
 ``board.firmware`` and ``board.chip`` on the Python path, read-only (the view's names are the Python
 firmware's). ``available()`` says whether the extension was built; without it Board runs Python.
@@ -13,6 +15,7 @@ from collections.abc import Sequence
 from protocol import MessageType, StreamMode
 
 from ..config import BoardConfig
+from ..crystal import SEGMENT_PS, Crystal
 from ..firmware_params import FirmwareParams
 from ..uart import TxLine
 
@@ -25,6 +28,10 @@ else:
     IMPORT_ERROR = None
 
 MAX_STATIONS = 4
+MAX_PS = 1 << 62               # int64 ps in C, with room for the UART's bytes after the last advance
+# the UART's bytes reach the bridge after the advance that sent them: at most 17 byte times (16 in the FIFO,
+# one in the shift register), 142 ms at 1200 baud
+_SEGMENT_MARGIN_PS = SEGMENT_PS
 _STATION_STATE = ("locked", "misses", "index", "period", "cycle")
 # engine_state's words, in engine.h's enum engine_state_word order; the first 36 are tests/helpers/
 # native_core.py's state() names
@@ -39,7 +46,7 @@ _CONFIG_KEYS = ("prescaler", "flash_wait_states", "sync_delay_cycles", "irq_jitt
                 "capture_read_cycles", "capture_handler_cycles", "match_handler_cycles", "gpio_read_cycles",
                 "gpio_handler_cycles", "uart_handler_cycles", "main_edge_cycles", "main_frame_cycles",
                 "main_byte_cycles", "timer_irq_priority", "gpio_irq_priority", "uart_irq_priority", "boot_cycles",
-                "timer_start_gap_cycles")
+                "timer_start_gap_cycles", "usb_latency_timer_ms", "usb_packet_bytes")
 
 
 def available() -> bool:
@@ -48,9 +55,11 @@ def available() -> bool:
 
 
 class BoardEngine:
-    """One board's LPC1313 and firmware core in C, at reset until the first advance."""
+    """One board's LPC1313 and firmware core in C, with its UART line, USB bridge and frame trace, at reset
+    until the first advance; ``crystal`` (the board's Python Crystal) gives the segment frequencies."""
 
-    def __init__(self, config: BoardConfig, params: FirmwareParams, jitter_seed: int, trace: bool) -> None:
+    def __init__(self, config: BoardConfig, params: FirmwareParams, jitter_seed: int, trace: bool,
+                 crystal: Crystal) -> None:
         if not available():
             raise RuntimeError(f"the native board engine is not built ({IMPORT_ERROR or 'state layout differs'}); "
                                f"build it with `python firmware_model/native/build.py` or pip install, or use "
@@ -60,45 +69,59 @@ class BoardEngine:
         for key in _CONFIG_KEYS:
             setattr(c, key, getattr(config, key))
         c.sensor_count, c.uart_scale, c.uart_byte_sub = params.sensor_count, line.scale, line.byte_sub
-        self.scale, self.byte_sub = line.scale, line.byte_sub
         engine = lib.engine_new(c, params.pack(), jitter_seed, bool(trace))
         if engine == ffi.NULL:
             raise MemoryError("the native board engine could not allocate its state")
         self._e = ffi.gc(engine, lib.engine_free)
         self._out = lib.engine_output(engine)  # lives as long as the engine
         self._words = ffi.new("int64_t[]", len(STATE))
+        self._crystal = crystal
+        self._segments_until = 0  # ps: the engine knows the crystal's segments before this time
 
-    def advance(self, sensors: Sequence[int], cycles: Sequence[int], levels: Sequence[int], until: int) -> None:
-        """Pin changes (sensor, PCLK cycle sampled at, level), time-ordered, then run to cycle ``until``."""
-        n = len(sensors)
+    def advance(self, times_ps: Sequence[int], codes: Sequence[int],
+                until_ps: int) -> tuple[list[tuple[int, bytes]], list[tuple]]:
+        """Board.advance on checked input: the edges (ps, sensor * 2 + level), time-ordered, then the chip to
+        ``until_ps``; the USB packets (arrival ps, data) and the frames delivered (trace on, else []) as
+        board.FrameTrace's fields."""
+        if until_ps + _SEGMENT_MARGIN_PS > self._segments_until:
+            self._add_segments(until_ps)
+        n = len(codes)
         if n:
-            done = lib.engine_advance(self._e, n, ffi.new("int32_t[]", sensors), ffi.new("int64_t[]", cycles),
-                                      ffi.new("uint8_t[]", levels), until)
+            done = lib.engine_advance(self._e, n, ffi.new("int64_t[]", times_ps), ffi.new("int32_t[]", codes),
+                                      until_ps)
         else:
-            done = lib.engine_advance(self._e, 0, ffi.NULL, ffi.NULL, ffi.NULL, until)
+            done = lib.engine_advance(self._e, 0, ffi.NULL, ffi.NULL, until_ps)
         if done:
+            raise MemoryError("the native board engine ran out of memory") if done == -1 else \
+                RuntimeError("the native board engine needed a crystal segment it was not given")
+        out = self._out
+        packets = []
+        if out.packets:
+            data = ffi.buffer(out.packet_bytes, out.nbytes)[:]
+            words = ffi.unpack(out.packet, 2 * out.packets)
+            at = 0
+            for i in range(0, len(words), 2):
+                n = words[i + 1]
+                packets.append((words[i], data[at:at + n]))
+                at += n
+        frames = []
+        if out.dones:
+            w = ffi.unpack(out.done, 8 * out.dones)
+            for i in range(0, len(w), 8):
+                frames.append((w[i], MessageType(w[i + 1]), w[i + 2] if w[i + 2] >= 0 else None, *w[i + 3:i + 7]))
+        return packets, frames
+
+    def _add_segments(self, until_ps: int) -> None:
+        """Give the engine the crystal's segments through until_ps and a margin (the UART's bytes in flight)."""
+        if until_ps >= MAX_PS:
+            raise ValueError(f"advance(until_ps={until_ps}): the native board engine runs to {MAX_PS} ps "
+                             f"({MAX_PS / 86400e12:.0f} days); for longer runs use Board(..., native=False)")
+        have = lib.engine_segments(self._e)
+        need = (until_ps + _SEGMENT_MARGIN_PS) // SEGMENT_PS + 2
+        counts = [self._crystal.segment_hz(k) for k in range(have, need)]
+        if lib.engine_add_segments(self._e, len(counts), ffi.new("int64_t[]", counts)):
             raise MemoryError("the native board engine ran out of memory")
-
-    def tx_chunks(self) -> list[tuple[int, bytes]]:
-        """The last advance's uart_send calls: (first start bit in TxLine sub-cycles, bytes)."""
-        out = self._out
-        if not out.chunks:
-            return []
-        data = ffi.buffer(out.bytes, out.nbytes)[:]
-        words = ffi.unpack(out.chunk, 2 * out.chunks)
-        chunks, at = [], 0
-        for i in range(0, len(words), 2):
-            n = words[i + 1]
-            chunks.append((words[i], data[at:at + n]))
-            at += n
-        return chunks
-
-    def trace(self) -> list[tuple[int, int, int, int, int, int]]:
-        """The last advance's queued frames: (seq, type, window end tick or -1, queued cycle, first byte, length),
-        the type a protocol.MessageType as the Python firmware's."""
-        out = self._out
-        words = ffi.unpack(out.trace, 6 * out.traces) if out.traces else []
-        return [(words[i], MessageType(words[i + 1]), *words[i + 2:i + 6]) for i in range(0, len(words), 6)]
+        self._segments_until = (need - 1) * SEGMENT_PS
 
     def rx_byte(self, cycle: int, value: int) -> None:
         """A byte from the host completes its stop bit at ``cycle``."""

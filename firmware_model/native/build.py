@@ -24,23 +24,24 @@ struct engine_config {
         capture_read_cycles, capture_handler_cycles, match_handler_cycles, gpio_read_cycles, gpio_handler_cycles,
         uart_handler_cycles, main_edge_cycles, main_frame_cycles, main_byte_cycles, timer_irq_priority,
         gpio_irq_priority, uart_irq_priority, boot_cycles, timer_start_gap_cycles, sensor_count, uart_scale,
-        uart_byte_sub;
+        uart_byte_sub, usb_latency_timer_ms, usb_packet_bytes;
 };
 struct engine_output {
-    size_t chunks;
-    int64_t *chunk;
+    size_t packets;
+    int64_t *packet;
     size_t nbytes;
-    uint8_t *bytes;
-    size_t traces;
-    int64_t *trace;
+    uint8_t *packet_bytes;
+    size_t dones;
+    int64_t *done;
 };
 #define ES_WORDS ...
 struct engine;
 struct engine *engine_new(const struct engine_config *config, const uint8_t *params_block, uint64_t jitter_seed,
                           int trace);
 void engine_free(struct engine *e);
-int engine_advance(struct engine *e, size_t n, const int32_t *sensor, const int64_t *cycle, const uint8_t *level,
-                   int64_t until);
+int engine_add_segments(struct engine *e, size_t n, const int64_t *counts);
+size_t engine_segments(const struct engine *e);
+int engine_advance(struct engine *e, size_t n, const int64_t *time_ps, const int32_t *code, int64_t until_ps);
 int engine_rx_byte(struct engine *e, int64_t cycle, unsigned value);
 const struct engine_output *engine_output(const struct engine *e);
 void engine_state(const struct engine *e, int64_t *out);

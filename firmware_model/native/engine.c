@@ -38,6 +38,23 @@ struct event {
     int64_t c;                      /* MATCH value */
 };
 
+/* What one run() left for the board's line, bridge and trace stages (Board.advance's chip.tx_chunks and
+ * firmware.trace). */
+struct pass_output {
+    size_t chunks;                  /* uart_send calls, each as (first start bit in sub-cycles, byte count) */
+    int64_t *chunk;
+    size_t nbytes;
+    uint8_t *bytes;
+    size_t traces;                  /* frames queued: seq, type, window end tick or -1, queued cycle, first
+                                       byte index, length */
+    int64_t *trace;
+};
+
+/* A frame on its way (board.py's open trace record). */
+struct rec {
+    int64_t seq, type, close_ps, queued_ps, first, last, start_ps, end_ps;
+};
+
 /* chip.py's cur list: [irq, prio, phase, end, entry start, entry end] */
 struct ctx {
     int irq, prio, phase;
@@ -94,9 +111,28 @@ struct engine {
     int trace_on;
     struct fw *fw;
     struct core_pass *pass;
-    /* output */
-    struct engine_output out;
+    /* run()'s output */
+    struct pass_output tx;
     size_t chunk_cap, bytes_cap, trace_cap;
+    /* crystal.py: cycles before and in each one-second segment (the Python Crystal's integers) */
+    int64_t *seg_start, *seg_count;
+    size_t segs, seg_cap, seg_k;    /* seg_k: the segment of the last look-up */
+    int64_t now_ps;
+    /* bridge.py: bytes on their way to the bridge (stop-bit ps, byte) from q_head, its packet buffer */
+    int64_t latency_ps, payload;
+    int64_t *q_time;
+    uint8_t *q_byte;
+    size_t q_head, q_n, q_cap, q_byte_cap;
+    uint8_t buf[512];
+    int64_t buf_n;
+    int64_t last_packet_ps;
+    /* board.py's frame trace: records from rec_head, bytes counted on the line and at the host */
+    struct rec *recs;
+    size_t rec_head, rec_n, rec_cap;
+    int64_t line_bytes, host_bytes;
+    /* what engine_advance returns */
+    struct engine_output out;
+    size_t packet_cap, packet_bytes_cap, done_cap;
 };
 
 static _Thread_local struct engine *current;  /* the engine whose core runs now (the HAL's board) */
@@ -222,7 +258,7 @@ static void uart_send(struct engine *e, int64_t cycle, const uint8_t *data, unsi
     int64_t empty_at = -fdiv(-(start + ((int64_t)n - 1) * byte_sub), scale);
     if (empty_at < cycle)
         empty_at = cycle;
-    struct engine_output *o = &e->out;
+    struct pass_output *o = &e->tx;
     if (grow((void **)&o->chunk, &e->chunk_cap, 2 * (o->chunks + 1), sizeof *o->chunk)
         || grow((void **)&o->bytes, &e->bytes_cap, o->nbytes + n, 1)) {
         e->failed = 1;
@@ -432,7 +468,7 @@ static void queue_frames(struct engine *e, int64_t at)
         core_queue_frames(e->fw, e->pass);
         return;
     }
-    struct engine_output *o = &e->out;
+    struct pass_output *o = &e->tx;
     for (unsigned i = 0; i < e->pass->count; i++) {
         int64_t first = (int64_t)e->fw->tx_queued;
         if (core_queue_frame(e->fw, e->pass, i)) {
@@ -647,6 +683,8 @@ struct engine *engine_new(const struct engine_config *config, const uint8_t *par
     }
     e->read_cycles[IRQ_UART] = UART_READ_CYCLES;
     e->read_cycles[IRQ_PIOINT2] = config->gpio_read_cycles;
+    e->latency_ps = config->usb_latency_timer_ms * 1000000000ll;
+    e->payload = config->usb_packet_bytes - 2;  /* bridge.py STATUS_BYTES */
     e->rand = (uint32_t)jitter_seed ? (uint32_t)jitter_seed : 0x9E3779B9u;
     e->job_end = NEVER;
     struct fw_params params;
@@ -666,27 +704,255 @@ void engine_free(struct engine *e)
     if (!e)
         return;
     free(e->heap);
-    free(e->out.chunk);
-    free(e->out.bytes);
-    free(e->out.trace);
+    free(e->tx.chunk);
+    free(e->tx.bytes);
+    free(e->tx.trace);
+    free(e->seg_start);
+    free(e->seg_count);
+    free(e->q_time);
+    free(e->q_byte);
+    free(e->recs);
+    free(e->out.packet);
+    free(e->out.packet_bytes);
+    free(e->out.done);
     free(e->fw);
     free(e->pass);
     free(e);
 }
 
-int engine_advance(struct engine *e, size_t n, const int32_t *sensor, const int64_t *cycle, const uint8_t *level,
-                   int64_t until)
+/* ---- crystal.py ------------------------------------------------------------------------------------ */
+#define SEGMENT_PS 1000000000000ll
+
+/* Crystal.cycle_at: PCLK edges in (0, t]; t's segment must be in the table (else failed = 2). */
+static int64_t cycle_at(struct engine *e, int64_t t)
+{
+    size_t k = (size_t)(t / SEGMENT_PS);
+    if (k >= e->segs) {
+        e->failed = 2;
+        return 0;
+    }
+    int64_t dt = t - (int64_t)k * SEGMENT_PS;
+    return e->seg_start[k] + (int64_t)((__int128)dt * e->seg_count[k] / SEGMENT_PS);
+}
+
+/* Crystal.edge_ps: the time of PCLK edge number c (the first t with cycle_at(t) = c). */
+static int64_t edge_ps(struct engine *e, int64_t c)
+{
+    size_t k = e->seg_k < e->segs ? e->seg_k : 0;
+    while (k < e->segs && c >= e->seg_start[k + 1])
+        k++;
+    while (k > 0 && c < e->seg_start[k])
+        k--;
+    if (k >= e->segs) {  /* beyond the table: its segment's frequency is not known */
+        e->failed = 2;
+        return 0;
+    }
+    e->seg_k = k;
+    /* ceil((c - start) * SEGMENT_PS / count): the numerator is >= 0 for the cycles the board has */
+    __int128 num = (__int128)(c - e->seg_start[k]) * SEGMENT_PS;
+    int64_t q = (int64_t)(num / e->seg_count[k]) + (num % e->seg_count[k] > 0);
+    return (int64_t)k * SEGMENT_PS + q;
+}
+
+static inline int64_t ceil_div(int64_t a, int64_t b) { return -fdiv(-a, b); }
+
+/* ---- bridge.py ------------------------------------------------------------------------------------- */
+static int emit_packet(struct engine *e, int64_t arrival, const uint8_t *data, int64_t n)
+{
+    struct engine_output *o = &e->out;
+    if (grow((void **)&o->packet, &e->packet_cap, 2 * (o->packets + 1), sizeof *o->packet)
+        || grow((void **)&o->packet_bytes, &e->packet_bytes_cap, o->nbytes + (size_t)n, 1)) {
+        e->failed = 1;
+        return -1;
+    }
+    o->packet[2 * o->packets] = arrival;
+    o->packet[2 * o->packets + 1] = n;
+    o->packets++;
+    memcpy(o->packet_bytes + o->nbytes, data, (size_t)n);
+    o->nbytes += (size_t)n;
+    return 0;
+}
+
+/* UsbBridge._timer: latency-timer expiries strictly before before_ps. */
+static void bridge_timer(struct engine *e, int64_t before_ps)
+{
+    int64_t expiry = e->last_packet_ps + e->latency_ps;
+    if (expiry >= before_ps)
+        return;
+    if (e->buf_n) {
+        emit_packet(e, expiry, e->buf, e->buf_n);
+        e->buf_n = 0;
+        e->last_packet_ps = expiry;
+    }
+    e->last_packet_ps += (before_ps - 1 - e->last_packet_ps) / e->latency_ps * e->latency_ps;
+}
+
+/* UsbBridge.push, one byte: its stop bit reaches the bridge at t. */
+static void bridge_push(struct engine *e, int64_t t, uint8_t byte)
+{
+    if (e->q_head && e->q_head == e->q_n) {  /* all taken: start the queue over */
+        e->q_head = e->q_n = 0;
+    }
+    if (grow((void **)&e->q_time, &e->q_cap, e->q_n + 1, sizeof *e->q_time)
+        || grow((void **)&e->q_byte, &e->q_byte_cap, e->q_n + 1, 1)) {
+        e->failed = 1;
+        return;
+    }
+    e->q_time[e->q_n] = t;
+    e->q_byte[e->q_n++] = byte;
+}
+
+/* UsbBridge.release: packets that reach the host before until_ps. The Python bridge keeps each push as
+ * a chunk; byte by byte the same packets come of it (a bisect bounded by a chunk's end stops where the
+ * next chunk's first step would). */
+static void bridge_release(struct engine *e, int64_t until_ps)
+{
+    while (e->q_head < e->q_n) {
+        int64_t t = e->q_time[e->q_head];
+        if (t >= until_ps)
+            break;
+        if (t > e->last_packet_ps + e->latency_ps)
+            bridge_timer(e, t);
+        /* bytes that arrive before the next timer expiry and fit the packet go in at once */
+        int64_t bound = e->last_packet_ps + e->latency_ps;
+        if (until_ps - 1 < bound)
+            bound = until_ps - 1;
+        while (e->q_head < e->q_n && e->buf_n < e->payload && e->q_time[e->q_head] <= bound)
+            e->buf[e->buf_n++] = e->q_byte[e->q_head++];
+        if (e->buf_n == e->payload) {
+            e->last_packet_ps = e->q_time[e->q_head - 1];
+            emit_packet(e, e->last_packet_ps, e->buf, e->buf_n);
+            e->buf_n = 0;
+        }
+    }
+    bridge_timer(e, until_ps);
+}
+
+/* ---- board.py's frame trace --------------------------------------------------------------------------- */
+/* Board._trace_queued */
+static void trace_queued(struct engine *e)
+{
+    const struct pass_output *tx = &e->tx;
+    if (e->rec_head && e->rec_head == e->rec_n)
+        e->rec_head = e->rec_n = 0;
+    if (grow((void **)&e->recs, &e->rec_cap, e->rec_n + tx->traces, sizeof *e->recs)) {
+        e->failed = 1;
+        return;
+    }
+    for (size_t i = 0; i < tx->traces; i++) {
+        const int64_t *r = tx->trace + 6 * i;
+        struct rec *rec = &e->recs[e->rec_n++];
+        rec->seq = r[0];
+        rec->type = r[1];
+        rec->close_ps = r[2] >= 0 ? edge_ps(e, e->start[0] + r[2] * e->pr1) : -1;  /* Board.tick_to_ps */
+        rec->queued_ps = edge_ps(e, r[3]);
+        rec->first = r[4];
+        rec->last = r[4] + r[5] - 1;
+        rec->start_ps = rec->end_ps = -1;
+    }
+}
+
+/* Board._trace_line: a chunk's first start bit and each byte's stop bit. */
+static void trace_line(struct engine *e, int64_t start_ps, const int64_t *ends_ps, int64_t count)
+{
+    int64_t begin = e->line_bytes, end = begin + count;
+    for (size_t i = e->rec_head; i < e->rec_n; i++) {
+        struct rec *rec = &e->recs[i];
+        if (rec->first >= end)
+            break;
+        if (rec->first >= begin)
+            rec->start_ps = rec->first == begin ? start_ps : ends_ps[rec->first - begin - 1];
+        if (begin <= rec->last && rec->last < end)
+            rec->end_ps = ends_ps[rec->last - begin];
+    }
+    e->line_bytes = end;
+}
+
+/* Board._trace_delivered, for the packets from index `from` of this advance's output. */
+static void trace_delivered(struct engine *e, size_t from)
+{
+    struct engine_output *o = &e->out;
+    for (size_t p = from; p < o->packets; p++) {
+        e->host_bytes += o->packet[2 * p + 1];
+        while (e->rec_head < e->rec_n && e->recs[e->rec_head].last < e->host_bytes) {
+            const struct rec *rec = &e->recs[e->rec_head++];
+            if (grow((void **)&o->done, &e->done_cap, 8 * (o->dones + 1), sizeof *o->done)) {
+                e->failed = 1;
+                return;
+            }
+            int64_t *d = o->done + 8 * o->dones++;
+            d[0] = rec->seq;
+            d[1] = rec->type;
+            d[2] = rec->close_ps;
+            d[3] = rec->queued_ps;
+            d[4] = rec->start_ps;
+            d[5] = rec->end_ps;
+            d[6] = o->packet[2 * p];
+            d[7] = 0;
+        }
+    }
+}
+
+int engine_add_segments(struct engine *e, size_t n, const int64_t *counts)
+{
+    if (grow((void **)&e->seg_count, &e->seg_cap, e->segs + n + 1, sizeof *e->seg_count))
+        return -1;
+    size_t cap = e->seg_cap - 1;  /* seg_start has one more entry than seg_count */
+    int64_t *starts = realloc(e->seg_start, (cap + 1) * sizeof *starts);
+    if (!starts)
+        return -1;
+    e->seg_start = starts;
+    if (!e->segs)
+        e->seg_start[0] = 0;
+    for (size_t i = 0; i < n; i++) {
+        e->seg_count[e->segs] = counts[i];
+        e->seg_start[e->segs + 1] = e->seg_start[e->segs] + counts[i];
+        e->segs++;
+    }
+    return 0;
+}
+
+size_t engine_segments(const struct engine *e) { return e->segs; }
+
+int engine_advance(struct engine *e, size_t n, const int64_t *time_ps, const int32_t *code, int64_t until_ps)
 {
     if (e->failed)
-        return -1;
+        return -e->failed;
     current = e;
-    e->out.chunks = e->out.nbytes = e->out.traces = 0;
-    /* Peripherals.pin_changes: each sampled after its synchroniser */
+    e->out.packets = e->out.nbytes = e->out.dones = 0;
+    e->tx.chunks = e->tx.nbytes = e->tx.traces = 0;
+    /* Peripherals.pin_changes: each sampled at the next PCLK edge, after its synchroniser */
     int64_t capture = e->cfg.sync_delay_cycles, gpio = e->cfg.gpio_sync_cycles;
-    for (size_t i = 0; i < n; i++)
-        push(e, cycle[i] + (sensor[i] < 4 ? capture : gpio), EV_PIN, sensor[i], level[i], 0);
-    run(e, until);
-    return e->failed ? -1 : 0;
+    for (size_t i = 0; i < n; i++) {
+        int sensor = code[i] >> 1;
+        push(e, cycle_at(e, time_ps[i]) + 1 + (sensor < 4 ? capture : gpio), EV_PIN, sensor, code[i] & 1, 0);
+    }
+    if (e->failed)
+        return -e->failed;
+    run(e, until_ps > 0 ? cycle_at(e, until_ps - 1) + 1 : 0);
+    e->now_ps = until_ps;
+    if (e->trace_on)
+        trace_queued(e);
+    int64_t scale = e->cfg.uart_scale, step = e->cfg.uart_byte_sub;
+    const uint8_t *bytes = e->tx.bytes;
+    int64_t ends[FIFO_BYTES];
+    for (size_t c = 0; c < e->tx.chunks && !e->failed; c++) {
+        int64_t first = e->tx.chunk[2 * c], count = e->tx.chunk[2 * c + 1];
+        /* Crystal.spaced_edges_ps: each stop bit at the PCLK edge it falls on (rounded up) */
+        for (int64_t i = 0; i < count; i++) {
+            ends[i] = edge_ps(e, ceil_div(first + (i + 1) * step, scale));
+            bridge_push(e, ends[i], bytes[i]);
+        }
+        if (e->trace_on)
+            trace_line(e, edge_ps(e, ceil_div(first, scale)), ends, count);
+        bytes += count;
+    }
+    if (e->failed)
+        return -e->failed;
+    bridge_release(e, until_ps);
+    if (e->trace_on)
+        trace_delivered(e, 0);
+    return -e->failed;
 }
 
 int engine_rx_byte(struct engine *e, int64_t cycle, unsigned value)

@@ -2,11 +2,13 @@
  * interrupts, UART and the Cortex-M3 NVIC as an event model in exact integer PCLK cycles) in C, running
  * the firmware core (firmware/core) directly, with the model cycle costs firmware_model/firmware.py
  * charges. One engine_advance per Board.advance: pin changes in as arrays, TX chunks and frame-trace
- * records out in buffers the Python wrapper (board_engine.py) reads.
+ * records out in buffers the Python wrapper (board_engine.py) reads; the crystal's ps <-> cycle maps,
+ * the UART line's byte times, the USB bridge and the frame trace (board.py, crystal.py, bridge.py) too.
  *
  * Contract: for the same BoardConfig, parameters block, jitter seed and inputs, every event, handler
  * cycle, TX chunk and trace record is the one the Python Chip + Python Firmware produce. Times are
- * int64 PCLK cycles (TxLine sub-cycles for the UART: cycles x MULVAL); int64 holds ~10^11 s at 72 MHz.
+ * int64 PCLK cycles (TxLine sub-cycles for the UART: cycles x MULVAL) and int64 ps: a run may last up to
+ * 2^63 ps (106 days; the wrapper refuses later times).
  * Not re-entrant per engine; distinct engines may run in distinct threads (the HAL's engine is
  * thread-local).
  */
@@ -40,17 +42,20 @@ struct engine_config {
     int64_t sensor_count;
     int64_t uart_scale;             /* TxLine.scale: MULVAL */
     int64_t uart_byte_sub;          /* TxLine.byte_sub: one 8N1 character in sub-cycles */
+    int64_t usb_latency_timer_ms;   /* the bridge (bridge.py) */
+    int64_t usb_packet_bytes;       /* at most 512 */
 };
 
 /* What the last engine_advance produced (it clears it first); the wrapper reads it in place. */
 struct engine_output {
-    size_t chunks;                  /* uart_send calls, each as (first start bit in sub-cycles, byte count) */
-    int64_t *chunk;
+    size_t packets;                 /* USB packets that reached the host: (arrival ps, byte count) each */
+    int64_t *packet;
     size_t nbytes;                  /* their bytes, back to back */
-    uint8_t *bytes;
-    size_t traces;                  /* frames queued (trace on): seq, type, window end tick or -1,
-                                       queued cycle, first byte index, length */
-    int64_t *trace;
+    uint8_t *packet_bytes;
+    size_t dones;                   /* frames whose last byte reached the host (trace on): seq, type, window
+                                       close ps or -1, queued ps, first byte start ps, last byte end ps,
+                                       delivered ps, 0 (board.py FrameTrace) */
+    int64_t *done;
 };
 
 /* Counters and lock state for the wrapper's firmware view: the index of each in engine_state's out. */
@@ -70,10 +75,14 @@ struct engine;
 struct engine *engine_new(const struct engine_config *config, const uint8_t *params_block, uint64_t jitter_seed,
                           int trace);
 void engine_free(struct engine *e);
-/* Clear the output, queue n pin changes (sensor, PCLK cycle they are sampled at, level), time-ordered,
- * then run to cycle until. 0, or -1 when out of memory (the engine is then unusable). */
-int engine_advance(struct engine *e, size_t n, const int32_t *sensor, const int64_t *cycle, const uint8_t *level,
-                   int64_t until);
+/* The crystal's next n one-second segments: PCLK cycles in each (Crystal.segment_hz, from the Python Crystal
+ * so the integers are its own). Every time an advance touches must lie in a segment given. 0 or -1. */
+int engine_add_segments(struct engine *e, size_t n, const int64_t *counts);
+size_t engine_segments(const struct engine *e);
+/* Board.advance: clear the output, n comparator edges (emulated ps, sensor * 2 + level), time-ordered, then run
+ * the chip to until_ps and pass its UART bytes through the line, the bridge and the frame trace. 0; -1
+ * out of memory, -2 a time beyond the crystal segments given (the engine is then unusable). */
+int engine_advance(struct engine *e, size_t n, const int64_t *time_ps, const int32_t *code, int64_t until_ps);
 /* A byte from the host completes its stop bit at cycle. 0 or -1 (out of memory). */
 int engine_rx_byte(struct engine *e, int64_t cycle, unsigned value);
 const struct engine_output *engine_output(const struct engine *e);

@@ -129,7 +129,7 @@ def test_native_core_streams_are_the_python_firmwares(run, tmp_path):
     kw = [dict(sensor_count=o.constellation.size, device_id=i + 1, seed=run.seed,
                nominal_rotor_hz=world_config.rotor_rate_hz, trace=True) for i, o in enumerate(world.objects)]
     assert [k["sensor_count"] for k in kw][1:] == [12, 6]
-    python = [Board(config, **k) for k in kw]
+    python = [Board(config, native=False, **k) for k in kw]
     native = [native_board(config, **k) for k in kw]
     pending = command_schedule(run.duration_s, len(python))
     edges_fed = 0
@@ -204,7 +204,7 @@ def test_native_core_streams_are_the_python_firmwares_with_several_stations(run)
     edges = station_edges(sharing=run.sharing, stations=run.stations, duration_s=STATIONS_S, sensors=SENSORS,
                           seed=run.seed, rates_hz=run.rates_hz, dark=((run.stations[-1], 9.0, 13.0),))
     kw = dict(sensor_count=SENSORS, device_id=7, seed=run.seed, nominal_rotor_hz=15.0, trace=True)
-    python, native = Board(config, **kw), native_board(config, **kw)
+    python, native = Board(config, native=False, **kw), native_board(config, **kw)
     pending = command_schedule(STATIONS_S, 1)
     decoder = protocol.Decoder()
     messages, i = [], 0
