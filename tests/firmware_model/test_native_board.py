@@ -157,6 +157,28 @@ def test_paper_world_20_s_with_a_gpio_object_and_host_commands(tmp_path):
     assert all(p.firmware.locked and p.firmware.edges > 1000 for p, _ in boards)
 
 
+# the NVIC's other paths (the UART preempting captures, GPIO below the timers, no wait states, the most
+# jitter), a prescaler with a fast crystal (segments of different lengths), and the bridge's extremes
+VARIANTS = {
+    "uart-preempts-captures": {"uart_irq_priority": 0, "gpio_irq_priority": 2, "irq_jitter_cycles": 12,
+                               "flash_wait_states": 0, "status_interval_ms": 50},
+    "timers-below-uart-prescaled": {"timer_irq_priority": 3, "gpio_irq_priority": 3, "uart_irq_priority": 1,
+                                    "prescaler": 2, "crystal_ppm": 150.0, "drift_ppm": 100.0,
+                                    "drift_period_s": 3.0},
+    "tiny-packets-fast-line": {"usb_packet_bytes": 8, "usb_latency_timer_ms": 1, "baud": 1_000_000,
+                               "stream": "per_pulse"},
+    "big-packets-slow-line": {"usb_packet_bytes": 512, "usb_latency_timer_ms": 255, "baud": 1200,
+                              "tx_buffer_bytes": 65_536, "edge_buffer_entries": 4096},
+}
+
+
+@pytest.mark.parametrize("name", VARIANTS)
+def test_board_variants(name, tmp_path):
+    table = world_table("paper", dozen(tmp_path / "dozen.toml"))
+    boards, totals = run_world("paper", 41, 8, VARIANTS[name], table=table)
+    assert totals.bytes > 800 and totals.frames > 20  # 1200 baud carries 120 bytes a second
+
+
 def test_ideal_world_per_revolution():
     boards, totals = run_world("ideal", 32, 10, {"stream": "per_revolution", "status_interval_ms": 100})
     assert totals.frames > 500 and all(p.firmware.locked for p, _ in boards)
