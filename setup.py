@@ -11,6 +11,7 @@ from setuptools import setup
 from setuptools.command.build_ext import build_ext
 
 NATIVE = [
+    "firmware_model/native/build.py:ffibuilder",  # the board's chip and firmware core (firmware_model/native)
 ]
 
 

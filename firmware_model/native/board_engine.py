@@ -1,9 +1,9 @@
 """Python face of the native board engine (engine.c through the cffi extension ``_board``).
 
 ``BoardEngine`` is the Python ``Chip`` + ``Firmware`` + UART line + ``UsbBridge`` + frame trace of one
-board in one object: comparator edges (ps) in, USB packets and delivered FrameTraces out, one C call per
-advance (FrameTrace's fields as tuples: board.py makes them). The crystal's segment frequencies come from the board's Python ``Crystal``, so the integers
-are its own.
+board in one object: comparator edges (ps) in, USB packets and delivered frames (FrameTrace's fields as
+tuples: board.py makes them) out, one C call per advance. The crystal's segment frequencies come from
+the board's Python ``Crystal``, so the integers are its own.
 ``FirmwareView`` and ``ChipView`` give the counters and registers code and tests read from
 ``board.firmware`` and ``board.chip`` on the Python path, read-only (the view's names are the Python
 firmware's). ``available()`` says whether the extension was built; without it Board runs Python.

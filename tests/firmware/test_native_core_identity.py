@@ -12,9 +12,6 @@ with the same schedule of commands.
 from __future__ import annotations
 
 import dataclasses
-import math
-import tomllib
-from importlib import resources
 
 import pytest
 
@@ -22,15 +19,12 @@ import protocol
 from dualsweep.rig import load_rig
 from emulator import World, WorldConfig
 from firmware_model import Board
-from protocol import GetInfo, Ping, ResetCounters, SetStream, StreamMode
-from protocol.conformance.exchange import plan
-from tests.helpers.native_core import compiler, native_board, python_state
+from tests.helpers.native_core import command_schedule, compiler, dozen, native_board, python_state, world_table
 from tests.helpers.stations_edges import station_edges
 
 pytestmark = pytest.mark.skipif(compiler() is None, reason="no host C compiler (gcc, cc or $CC) for firmware/core")
 
 STEP_PS = 20 * 10**9  # dualsweep run's step
-SIX = "tests/firmware_model/golden/hex6.toml"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -59,64 +53,6 @@ RUNS = [
     Run("paper-per-pulse", "paper", 15, 40, 140_000, {"stream": "per_pulse", "status_interval_ms": 100}),
 ]
 assert sum(r.min_edges for r in RUNS) >= 10**6
-
-
-def dozen(path) -> str:
-    """Twelve sensors on a ring: four on the timer captures, eight on GPIO."""
-    rows = "".join(f"  {{position = [{0.06 * math.cos(k * math.pi / 6):.4f}, {0.06 * math.sin(k * math.pi / 6):.4f}, "
-                   f"{0.01 * (k % 3):.2f}], normal = [0.0, 0.0, 1.0]}},\n" for k in range(12))
-    path.write_text(f'name = "dozen"\nsensors = [\n{rows}]\n')
-    return str(path)
-
-
-def world_table(preset: str, twelve: str) -> dict:
-    table = tomllib.loads((resources.files("emulator") / "presets" / f"{preset}.toml").read_text())
-    first = table["objects"][0]
-    objects = [first]
-    for constellation, where in ((twelve, [0.3, 1.5, 0.1]), (SIX, [-0.3, 2.0, 0.2])):
-        trajectory = dict(first["trajectory"])
-        trajectory["center_m" if "center_m" in trajectory else "position_m"] = where
-        objects.append(dict(first, constellation=constellation, trajectory=trajectory))
-    table["objects"] = objects
-    return table
-
-
-def command_schedule(duration_s: int, objects: int) -> list[tuple[int, int, bytes]]:
-    """(time ps, object, bytes): one item every 0.7 s per object, cycling through every kind of command."""
-    seq = iter(range(1, 1 << 30))
-    encode = protocol.encode
-
-    def kinds():
-        ping = encode(Ping(0xC0FFEE00 + next(seq), seq=next(seq)))
-        damaged = bytearray(ping)
-        damaged[5] ^= 0x40
-        yield encode(GetInfo(seq=next(seq)))
-        yield ping
-        yield encode(SetStream(StreamMode.PER_REVOLUTION, 250, seq=next(seq)))
-        yield encode(ResetCounters(seq=next(seq)))
-        yield encode(SetStream(StreamMode.PER_PULSE, 100, seq=next(seq)))   # mid-window: SweepStarts for the open ones
-        yield bytes(damaged)
-        yield encode(SetStream(StreamMode.OFF, 0, seq=next(seq)))
-        yield bytes(range(1, 101)) + b"\x00"                          # oversize: 100 bytes, BAD_FRAME
-        yield encode(SetStream(StreamMode.PER_SWEEP, 100, seq=next(seq)))
-        yield encode(GetInfo(seq=next(seq)))[:-1] + encode(Ping(7, seq=next(seq)))  # a lost delimiter
-        yield b"".join(encode(Ping(i, seq=next(seq))) for i in range(7))  # a flood: the queue holds 4
-        yield b"\x05\x11\x22\x00\x00\x00"                               # bad COBS, then empty frames
-        for probe in plan(1.0)[6:13]:                                    # the conformance suite's malformed ones
-            yield probe.data
-        yield encode(SetStream(StreamMode.PER_SWEEP, 0, seq=next(seq)))
-        yield encode(SetStream(StreamMode.PER_SWEEP, 1000, seq=next(seq)))
-
-    out = []
-    for i in range(objects):
-        items = list(kinds())
-        t = (200 + 97 * i) * 10**9
-        k = 0
-        while t < duration_s * 10**12:
-            out.append((t, i, items[k % len(items)]))
-            t += 700 * 10**9
-            k += 1
-    return sorted(out, key=lambda c: (c[0], c[1]))
 
 
 @pytest.mark.parametrize("run", RUNS, ids=lambda r: r.name)

@@ -13,10 +13,10 @@ from __future__ import annotations
 
 import collections
 import dataclasses
-import hashlib
 import json
 import os
 import random
+import runpy
 import subprocess
 import sys
 import tomllib
@@ -34,15 +34,15 @@ from firmware_model.chip import Chip
 from firmware_model.firmware import Firmware
 from firmware_model.native import board_engine
 from firmware_model.native.board_engine import STATE, available
-from tests.firmware.test_native_core_identity import command_schedule, dozen, world_table
-from tests.firmware_model import test_golden_stream
-from tests.helpers.native_core import python_state
+from tests.helpers.native_core import command_schedule, dozen, python_state, world_table
 from tests.helpers.stations_edges import station_edges
 
 pytestmark = pytest.mark.skipif(not available(), reason="the native board engine is not built "
                                                         "(python firmware_model/native/build.py)")
 
 ROOT = Path(__file__).resolve().parents[2]
+# the golden stream test's module, loaded by path as pytest loads it: its record() under each engine
+GOLDEN_TEST = ROOT / "tests" / "firmware_model" / "test_golden_stream.py"
 STEP_PS = 20 * 10**9  # dualsweep run's step
 NEVER = 1 << 126      # peripherals.NEVER (the C engine's is INT64_MAX): a timer not started yet
 
@@ -334,18 +334,16 @@ def test_step_size_does_not_matter():
     assert len(results[0][1]) > 300
 
 
-def test_the_golden_stream_with_the_native_engine(monkeypatch):
-    monkeypatch.delenv("DUALSWEEP_PURE_PYTHON", raising=False)
+@pytest.mark.parametrize("pure_python", [False, True], ids=["native", "DUALSWEEP_PURE_PYTHON=1"])
+def test_the_golden_stream_with_each_engine(pure_python, monkeypatch):
+    if pure_python:
+        monkeypatch.setenv("DUALSWEEP_PURE_PYTHON", "1")
+    else:
+        monkeypatch.delenv("DUALSWEEP_PURE_PYTHON", raising=False)
     made = _count_engines(monkeypatch)
-    assert test_golden_stream.record() == json.loads(test_golden_stream.GOLDEN.read_text())
-    assert made == {"native": 2, "python": 0}
-
-
-def test_the_golden_stream_with_pure_python(monkeypatch):
-    monkeypatch.setenv("DUALSWEEP_PURE_PYTHON", "1")
-    made = _count_engines(monkeypatch)
-    assert test_golden_stream.record() == json.loads(test_golden_stream.GOLDEN.read_text())
-    assert made == {"native": 0, "python": 2}
+    golden = runpy.run_path(str(GOLDEN_TEST))
+    assert golden["record"]() == json.loads(golden["GOLDEN"].read_text())
+    assert made == ({"native": 0, "python": 2} if pure_python else {"native": 2, "python": 0})
 
 
 def _count_engines(monkeypatch) -> dict[str, int]:

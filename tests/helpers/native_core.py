@@ -1,4 +1,5 @@
-"""The C firmware core (firmware/core) compiled for this machine and driven by firmware_model's Python chip.
+"""The C firmware core (firmware/core) compiled for this machine and driven by firmware_model's Python chip,
+and the world and command recipes the identity tests of the native core and the native board share.
 
 ``NativeFirmware`` has the interface of firmware_model.firmware.Firmware (boot, the three handlers,
 main_next, tx_seq, trace), so the unchanged Chip runs the C core as it runs the Python firmware: the
@@ -15,16 +16,22 @@ from __future__ import annotations
 import ctypes
 import functools
 import hashlib
+import math
 import os
 import shutil
 import subprocess
 import tempfile
+import tomllib
+from importlib import resources
 from pathlib import Path
 
+import protocol
 from firmware_model import Board
 from firmware_model.chip import GPIO_PINS
 from firmware_model.firmware import GPIO_EXTRA_PIN_CYCLES, boot_peripherals
 from firmware_model.firmware_params import FirmwareParams
+from protocol import GetInfo, Ping, ResetCounters, SetStream, StreamMode
+from protocol.conformance.exchange import plan
 
 ROOT = Path(__file__).resolve().parents[2]
 CORE = ROOT / "firmware" / "core"
@@ -42,6 +49,69 @@ _STATION_STATE = ("locked", "misses", "index", "period", "cycle")
 _STATE = ("edges", "overwritten", "syncs_ok", "syncs_rejected", "uart_overruns", "master_high", "locked",
           "misses", "index", "stream", "seq", "ring_count", "cmd_queued", "tx_len", "tx_running", "period0",
           *(f"{name}{k}" for k in range(MAX_STATIONS) for name in _STATION_STATE))
+
+
+# ---- run recipes the identity tests share (tests/firmware, tests/firmware_model/test_native_board.py) ----
+SIX = str(ROOT / "tests" / "firmware_model" / "golden" / "hex6.toml")  # six sensors, two on GPIO
+
+
+def dozen(path) -> str:
+    """Twelve sensors on a ring: four on the timer captures, eight on GPIO."""
+    rows = "".join(f"  {{position = [{0.06 * math.cos(k * math.pi / 6):.4f}, {0.06 * math.sin(k * math.pi / 6):.4f}, "
+                   f"{0.01 * (k % 3):.2f}], normal = [0.0, 0.0, 1.0]}},\n" for k in range(12))
+    path.write_text(f'name = "dozen"\nsensors = [\n{rows}]\n')
+    return str(path)
+
+
+def world_table(preset: str, twelve: str) -> dict:
+    """A preset's world with two more objects like its first: ``twelve`` (dozen()) and the golden six-sensor one."""
+    table = tomllib.loads((resources.files("emulator") / "presets" / f"{preset}.toml").read_text())
+    first = table["objects"][0]
+    objects = [first]
+    for constellation, where in ((twelve, [0.3, 1.5, 0.1]), (SIX, [-0.3, 2.0, 0.2])):
+        trajectory = dict(first["trajectory"])
+        trajectory["center_m" if "center_m" in trajectory else "position_m"] = where
+        objects.append(dict(first, constellation=constellation, trajectory=trajectory))
+    table["objects"] = objects
+    return table
+
+
+def command_schedule(duration_s: int, objects: int) -> list[tuple[int, int, bytes]]:
+    """(time ps, object, bytes): one item every 0.7 s per object, cycling through every kind of command."""
+    seq = iter(range(1, 1 << 30))
+    encode = protocol.encode
+
+    def kinds():
+        ping = encode(Ping(0xC0FFEE00 + next(seq), seq=next(seq)))
+        damaged = bytearray(ping)
+        damaged[5] ^= 0x40
+        yield encode(GetInfo(seq=next(seq)))
+        yield ping
+        yield encode(SetStream(StreamMode.PER_REVOLUTION, 250, seq=next(seq)))
+        yield encode(ResetCounters(seq=next(seq)))
+        yield encode(SetStream(StreamMode.PER_PULSE, 100, seq=next(seq)))   # mid-window: SweepStarts for the open ones
+        yield bytes(damaged)
+        yield encode(SetStream(StreamMode.OFF, 0, seq=next(seq)))
+        yield bytes(range(1, 101)) + b"\x00"                          # oversize: 100 bytes, BAD_FRAME
+        yield encode(SetStream(StreamMode.PER_SWEEP, 100, seq=next(seq)))
+        yield encode(GetInfo(seq=next(seq)))[:-1] + encode(Ping(7, seq=next(seq)))  # a lost delimiter
+        yield b"".join(encode(Ping(i, seq=next(seq))) for i in range(7))  # a flood: the queue holds 4
+        yield b"\x05\x11\x22\x00\x00\x00"                               # bad COBS, then empty frames
+        for probe in plan(1.0)[6:13]:                                    # the conformance suite's malformed ones
+            yield probe.data
+        yield encode(SetStream(StreamMode.PER_SWEEP, 0, seq=next(seq)))
+        yield encode(SetStream(StreamMode.PER_SWEEP, 1000, seq=next(seq)))
+
+    out = []
+    for i in range(objects):
+        items = list(kinds())
+        t = (200 + 97 * i) * 10**9
+        k = 0
+        while t < duration_s * 10**12:
+            out.append((t, i, items[k % len(items)]))
+            t += 700 * 10**9
+            k += 1
+    return sorted(out, key=lambda c: (c[0], c[1]))
 
 
 def compiler() -> str | None:
