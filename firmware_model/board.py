@@ -192,7 +192,9 @@ class Board:
         packets, done = self.engine.advance(times, codes, until_ps)
         self.now_ps = until_ps
         if self._done is not None and done:
-            self._done += [FrameTrace(*d) for d in done]
+            tick_ps = self.tick_to_ps
+            self._done += [FrameTrace(seq, kind, tick_ps(end) if end >= 0 else None, *rest)
+                           for seq, kind, end, *rest in done]
         return packets
 
     def _bad_time(self, times: list[int], until_ps: int) -> None:

@@ -2,7 +2,7 @@
 
 ``BoardEngine`` is the Python ``Chip`` + ``Firmware`` + UART line + ``UsbBridge`` + frame trace of one
 board in one object: comparator edges (ps) in, USB packets and delivered frames (FrameTrace's fields as
-tuples: board.py makes them) out, one C call per advance. The crystal's segment frequencies come from
+tuples: board.py makes them, with the window end's ps) out, one C call per advance. The crystal's segment frequencies come from
 the board's Python ``Crystal``, so the integers are its own.
 ``FirmwareView`` and ``ChipView`` give the counters and registers code and tests read from
 ``board.firmware`` and ``board.chip`` on the Python path, read-only (the view's names are the Python
@@ -82,7 +82,7 @@ class BoardEngine:
                 until_ps: int) -> tuple[list[tuple[int, bytes]], list[tuple]]:
         """Board.advance on checked input: the edges (ps, sensor * 2 + level), time-ordered, then the chip to
         ``until_ps``; the USB packets (arrival ps, data) and the frames delivered (trace on, else []) as
-        board.FrameTrace's fields."""
+        board.FrameTrace's fields but the first time: the window's end tick (-1: none), not its ps."""
         if until_ps + _SEGMENT_MARGIN_PS > self._segments_until:
             self._add_segments(until_ps)
         n = len(codes)
@@ -108,7 +108,7 @@ class BoardEngine:
         if out.dones:
             w = ffi.unpack(out.done, 8 * out.dones)
             for i in range(0, len(w), 8):
-                frames.append((w[i], MessageType(w[i + 1]), w[i + 2] if w[i + 2] >= 0 else None, *w[i + 3:i + 7]))
+                frames.append((w[i], MessageType(w[i + 1]), *w[i + 2:i + 7]))
         return packets, frames
 
     def _add_segments(self, until_ps: int) -> None:
@@ -210,16 +210,18 @@ class ChipView:
 
     def __init__(self, engine: BoardEngine) -> None:
         self._engine = engine
+        self.pr1 = engine.word("pr1")  # prescaler + 1
+        self._start: list[int] | None = None
 
     @property
     def start(self) -> list[int]:
-        """Cycle each timer started (CT32B0's only; the others follow it by the boot's fixed gaps)."""
-        return [self._engine.word("start0")]
-
-    @property
-    def pr1(self) -> int:
-        """Prescaler + 1."""
-        return self._engine.word("pr1")
+        """Cycle each timer started (CT32B0's only; the others follow it by the boot's fixed gaps); fixed at boot."""
+        if self._start is not None:
+            return self._start
+        s = self._engine.state()
+        if s["booted"]:
+            self._start = [s["start0"]]
+        return [s["start0"]]
 
     @property
     def cr0(self) -> list[int]:

@@ -52,7 +52,7 @@ struct pass_output {
 
 /* A frame on its way (board.py's open trace record). */
 struct rec {
-    int64_t seq, type, close_ps, queued_ps, first, last, start_ps, end_ps;
+    int64_t seq, type, close_tick, queued_ps, first, last, start_ps, end_ps;
 };
 
 /* chip.py's cur list: [irq, prio, phase, end, entry start, entry end] */
@@ -844,7 +844,7 @@ static void trace_queued(struct engine *e)
         struct rec *rec = &e->recs[e->rec_n++];
         rec->seq = r[0];
         rec->type = r[1];
-        rec->close_ps = r[2] >= 0 ? edge_ps(e, e->start[0] + r[2] * e->pr1) : -1;  /* Board.tick_to_ps */
+        rec->close_tick = r[2];  /* Board makes it ps: a window may end far ahead of the crystal table */
         rec->queued_ps = edge_ps(e, r[3]);
         rec->first = r[4];
         rec->last = r[4] + r[5] - 1;
@@ -883,7 +883,7 @@ static void trace_delivered(struct engine *e, size_t from)
             int64_t *d = o->done + 8 * o->dones++;
             d[0] = rec->seq;
             d[1] = rec->type;
-            d[2] = rec->close_ps;
+            d[2] = rec->close_tick;
             d[3] = rec->queued_ps;
             d[4] = rec->start_ps;
             d[5] = rec->end_ps;

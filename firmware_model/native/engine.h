@@ -53,8 +53,8 @@ struct engine_output {
     size_t nbytes;                  /* their bytes, back to back */
     uint8_t *packet_bytes;
     size_t dones;                   /* frames whose last byte reached the host (trace on): seq, type, window
-                                       close ps or -1, queued ps, first byte start ps, last byte end ps,
-                                       delivered ps, 0 (board.py FrameTrace) */
+                                       end tick or -1 (Board.tick_to_ps makes it FrameTrace.window_close_ps),
+                                       queued ps, first byte start ps, last byte end ps, delivered ps, 0 */
     int64_t *done;
 };
 

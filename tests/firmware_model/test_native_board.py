@@ -440,3 +440,13 @@ def test_bad_edges_are_refused_alike(edges, message):
         with pytest.raises(ValueError, match=message):
             b.advance(10**9, bad)
 
+
+
+def test_the_native_engine_refuses_times_beyond_its_int64_range():
+    b = Board(load_rig(preset="paper").board, sensor_count=3, device_id=0, seed=1, nominal_rotor_hz=15.0,
+              native=True)
+    with pytest.raises(ValueError, match=r"native board engine runs to 4611686018427387904 ps .*native=False"):
+        b.advance(board_engine.MAX_PS, [])
+    assert b.now_ps == 0
+    b.advance(10**12, [])  # still usable: the refused call changed nothing
+    assert b.now_ps == 10**12 and b.firmware.tx_seq > 0
