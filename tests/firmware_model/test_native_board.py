@@ -448,5 +448,5 @@ def test_the_native_engine_refuses_times_beyond_its_int64_range():
     with pytest.raises(ValueError, match=r"native board engine runs to 4611686018427387904 ps .*native=False"):
         b.advance(board_engine.MAX_PS, [])
     assert b.now_ps == 0
-    b.advance(10**12, [])  # still usable: the refused call changed nothing
-    assert b.now_ps == 10**12 and b.firmware.tx_seq > 0
+    b.advance(3 * 10**12, [])  # still usable: the refused call changed nothing
+    assert b.now_ps == 3 * 10**12 and b.firmware.tx_seq > 0  # Status frames went out
