@@ -38,7 +38,7 @@ _STATION_STATE = ("locked", "misses", "index", "period", "cycle")
 STATE = ("edges", "overwritten", "syncs_ok", "syncs_rejected", "uart_overruns", "master_high", "locked",
          "misses", "index", "stream", "seq", "ring_count", "cmd_queued", "tx_len", "tx_running", "period0",
          *(f"{name}{k}" for k in range(MAX_STATIONS) for name in _STATION_STATE),
-         "index_axis", "period1", "dropped", "handler_cycles", "start0", "pr1", "now", "booted",
+         "index_axis", "axis1_period", "dropped", "handler_cycles", "start0", "pr1", "now", "booted",
          "cr0_0", "cr0_1", "cr0_2", "cr0_3", "rx_fifo_len", *(f"rx_fifo_{i}" for i in range(16)), "lsr_oe",
          "status_ticks", "tx_queued")
 CORE_STATE = STATE[:16 + 5 * MAX_STATIONS]
@@ -180,7 +180,7 @@ class FirmwareView:
     def period(self) -> list[int]:
         """Station 0's measured period by axis, ticks per rotor revolution."""
         s = self._engine.state()
-        return [s["period0"], s["period1"]]
+        return [s["period0"], s["axis1_period"]]
 
     @property
     def stream(self) -> StreamMode:

@@ -984,7 +984,7 @@ void engine_state(const struct engine *e, int64_t out[ES_WORDS])
         o[4] = st->cycle;
     }
     out[ES_INDEX_AXIS] = st0->index_axis;
-    out[ES_PERIOD1] = st0->period[1];
+    out[ES_AXIS1_PERIOD] = st0->period[1];
     int64_t dropped = 0;
     for (unsigned s = 0; s < fw->n && s < CORE_MAX_SENSORS; s++)
         dropped |= (int64_t)(fw->dropped[s] != 0) << s;

@@ -52,18 +52,19 @@ def python_words(b: Board) -> dict[str, int]:
     fw, chip = b.firmware, b.chip
     words = python_state(fw)
     words.update({
-        "index_axis": fw.index_axis, "period1": fw.period[1],
+        "index_axis": fw.index_axis, "axis1_period": fw.period[1],
         "dropped": sum(d << s for s, d in enumerate(fw.dropped)), "handler_cycles": chip.handler_cycles,
         "start0": chip.start[0], "pr1": chip.pr1, "now": chip.now, "booted": int(chip.booted),
         **{f"cr0_{t}": chip.cr0[t] for t in range(4)}, "rx_fifo_len": len(chip.rx_fifo),
         **{f"rx_fifo_{i}": chip.rx_fifo[i] if i < len(chip.rx_fifo) else 0 for i in range(16)},
         "lsr_oe": int(chip.lsr_oe), "status_ticks": fw.status_ticks, "tx_queued": fw.tx_queued})
-    assert set(words) == set(STATE)
+    assert set(words) == set(STATE) and len(set(STATE)) == len(STATE) - 1  # "period0" twice: the board's, station 0's
     return words
 
 
 def assert_same_state(python: Board, native: Board) -> None:
     """Every state word, handler cycles and the firmware view's names agree."""
+    assert native.firmware.state() == python_state(python.firmware)  # the view, under the core harness's names
     want, got = python_words(python), native.engine.state()
     if want["start0"] == NEVER:  # not booted yet: the engines spell "never" differently
         want["start0"] = got["start0"]
