@@ -1,14 +1,15 @@
 /* The board engine: firmware_model/chip.py and peripherals.py (the LPC1313's timers, GPIO edge
  * interrupts, UART and the Cortex-M3 NVIC as an event model in exact integer PCLK cycles) in C, running
  * the firmware core (firmware/core) directly, with the model cycle costs firmware_model/firmware.py
- * charges. One engine_advance per Board.advance: pin changes in as arrays, TX chunks and frame-trace
- * records out in buffers the Python wrapper (board_engine.py) reads; the crystal's ps <-> cycle maps,
- * the UART line's byte times, the USB bridge and the frame trace (board.py, crystal.py, bridge.py) too.
+ * charges, and what Board.advance does around the chip (board.py, crystal.py, bridge.py): the crystal's
+ * ps <-> cycle maps, the UART line's byte times, the USB bridge and the frame trace. One engine_advance
+ * per Board.advance: comparator edges in as an array, USB packets and delivered frames out in buffers
+ * the Python wrapper (board_engine.py) reads in place.
  *
  * Contract: for the same BoardConfig, parameters block, jitter seed and inputs, every event, handler
- * cycle, TX chunk and trace record is the one the Python Chip + Python Firmware produce. Times are
- * int64 PCLK cycles (TxLine sub-cycles for the UART: cycles x MULVAL) and int64 ps: a run may last up to
- * 2^63 ps (106 days; the wrapper refuses later times).
+ * cycle, USB packet and trace record is the one the Python Board (Chip + Firmware + UsbBridge) produces.
+ * Times are int64 PCLK cycles (TxLine sub-cycles for the UART: cycles x MULVAL) and int64 ps, so the
+ * wrapper refuses times from 2^62 ps (53 days) on.
  * Not re-entrant per engine; distinct engines may run in distinct threads (the HAL's engine is
  * thread-local).
  */
