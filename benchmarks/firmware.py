@@ -132,7 +132,7 @@ def main() -> None:
               f"{r['host_bytes_per_s']:9d} {r['handler_cycles_per_rev']:16d} {r['cpu_load_pct']:11.3f}")
     print("RTF: emulated seconds per CPU second, median of 3 interleaved runs; board ms/s: (world+boards - world) "
           "CPU per emulated second and object; py = Board(native=False), C = the native engine"
-          + ("" if available() else " (not built: python firmware_model/native/build.py)")
+          + ("" if available() else " (not built: python setup.py build_ext --inplace)")
           + ". Goal: world+fw >= 200x for 1 object.")
 
 

@@ -48,7 +48,7 @@ def use_native(config: BoardConfig, native: bool | None) -> bool:
                          f"runs the ARM image (use native=None or False)")
     if native and not native_available():
         raise ValueError("Board(native=True): the native board engine is not built (python "
-                         "firmware_model/native/build.py, or pip install with a C compiler); use native=None")
+                         "`python setup.py build_ext --inplace`, or pip install with a C compiler); use native=None")
     return bool(native)
 
 

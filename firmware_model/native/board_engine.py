@@ -19,7 +19,7 @@ from ..crystal import SEGMENT_PS, Crystal
 from ..firmware_params import FirmwareParams
 from ..uart import TxLine
 
-try:  # built by `pip install` (setup.py) or `python firmware_model/native/build.py`; optional
+try:  # built by `pip install` (setup.py) or `python setup.py build_ext --inplace`; optional
     from ._board import ffi, lib
 except ImportError as error:  # no compiler at install time, or a source checkout never built
     ffi = lib = None
@@ -62,7 +62,7 @@ class BoardEngine:
                  crystal: Crystal) -> None:
         if not available():
             raise RuntimeError(f"the native board engine is not built ({IMPORT_ERROR or 'state layout differs'}); "
-                               f"build it with `python firmware_model/native/build.py` or pip install, or use "
+                               f"build it with `python setup.py build_ext --inplace` or pip install, or use "
                                f"Board(..., native=False)")
         line = TxLine(config.uart_divider())
         c = ffi.new("struct engine_config *")

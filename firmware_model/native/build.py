@@ -8,6 +8,7 @@ the Python fallback. Integer code only: no floating-point flags matter.
 """
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 from cffi import FFI
@@ -54,24 +55,9 @@ ffibuilder.cdef(CDEF)
 ffibuilder.set_source(
     "firmware_model.native._board",
     '#include "engine.h"',
-    sources=[str(p) for p in [HERE / "engine.c", *sorted(CORE.glob("*.c"))]],  # absolute: found from here
-    include_dirs=[str(HERE), str(CORE)],
+    # relative to the working directory: setuptools refuses absolute paths, and pip builds from the root
+    sources=[os.path.relpath(p) for p in [HERE / "engine.c", *sorted(CORE.glob("*.c"))]],
+    include_dirs=[os.path.relpath(HERE), os.path.relpath(CORE)],
     define_macros=[(k, f"{v}u") for k, v in LIMITS.items()],
     extra_compile_args=["-std=c11", "-O2"],
 )
-
-
-def build_in_place() -> Path:
-    """Compile in a scratch directory and put only the extension next to this file (a source checkout's
-    build, without pip); returns its path."""
-    import shutil
-    import tempfile
-    with tempfile.TemporaryDirectory() as tmp:
-        built = Path(ffibuilder.compile(tmpdir=tmp))
-        target = HERE / built.name
-        shutil.copyfile(built, target)
-    return target
-
-
-if __name__ == "__main__":
-    print(build_in_place())

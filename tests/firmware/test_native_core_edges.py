@@ -23,7 +23,7 @@ def twins(config=None, sensors: int = 4, rotor_hz: float = 15.0) -> tuple[Board,
     """A Python-firmware board and a native-core board, otherwise the same."""
     kw = dict(sensor_count=sensors, device_id=3, seed=1, nominal_rotor_hz=rotor_hz)
     config = config or quiet_config()
-    return Board(config, **kw), native_board(config, **kw)
+    return Board(config, native=False, **kw), native_board(config, **kw)
 
 
 def drive(pair, items, until_cycle: int, writes=(), step_cycles: int = 720_000) -> list[tuple[int, bytes]]:
@@ -207,7 +207,7 @@ def test_a_frame_beyond_the_pass_buffer_is_dropped_as_the_tx_ring_drops_it():
     is the Python firmware's, byte for byte."""
     config = quiet_config(stream="per_revolution", status_interval_ms=0)
     kw = dict(sensor_count=4, device_id=3, seed=1, nominal_rotor_hz=15.0)
-    python = Board(config, **kw)
+    python = Board(config, native=False, **kw)
     native = native_board(config, **kw, lib=library(PASS_FRAMES_MAX=1))
     items = revolution_edges(20)
     until = T0 + 41 * HALF

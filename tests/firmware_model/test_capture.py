@@ -8,11 +8,17 @@ latch and ends 60 - 8 = 52 cycles later; tail-chaining to the next pending handl
 """
 import dataclasses
 
-from tests.helpers.firmware import BOOT, board, pulse, quiet_config, run
+from tests.helpers import firmware as helpers
+from tests.helpers.firmware import BOOT, pulse, quiet_config, run
 
 READ = 12 + 3 + 8        # latch to register read, from sleep
 BODY_REST = 60 - 8       # read to handler end
 CHAIN = 6 + 3            # tail-chain with 3 wait states
+
+
+def board(config=None):
+    """The Python chip and firmware: these tests spy on the firmware and rewrite the chip's timer start."""
+    return helpers.board(config, native=False)
 
 
 def spy(b):

@@ -38,7 +38,7 @@ from tests.helpers.native_core import command_schedule, dozen, python_state, wor
 from tests.helpers.stations_edges import station_edges
 
 pytestmark = pytest.mark.skipif(not available(), reason="the native board engine is not built "
-                                                        "(python firmware_model/native/build.py)")
+                                                        "(python setup.py build_ext --inplace)")
 
 ROOT = Path(__file__).resolve().parents[2]
 # the golden stream test's module, loaded by path as pytest loads it: its record() under each engine

@@ -29,7 +29,9 @@ def _messages(capture_handler_cycles: int) -> list:
     world_config = WorldConfig.from_table(table)
     world = World(world_config, rig.seed)
     config = dataclasses.replace(rig.board, capture_handler_cycles=capture_handler_cycles, status_interval_ms=500)
-    board = Board(config, sensor_count=6, device_id=0, seed=rig.seed, nominal_rotor_hz=world_config.rotor_rate_hz)
+    # the Python firmware: test_a_10_us_window_did_split_it changes its MERGE_US
+    board = Board(config, sensor_count=6, device_id=0, seed=rig.seed, nominal_rotor_hz=world_config.rotor_rate_hz,
+                  native=False)
     decoder, out = Decoder(), []
     for until in range(STEP_PS, DURATION_PS + 1, STEP_PS):
         for _, data in board.advance(until, world.advance(until)):

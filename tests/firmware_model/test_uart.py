@@ -54,7 +54,7 @@ def line_bytes(b):
 
 
 def test_bytes_leave_back_to_back_at_the_actual_rate():
-    b = board()
+    b = board(native=False)  # line_bytes spies on the Python bridge
     seen = line_bytes(b)
     run(b, revolution_edges(3), T0 + 6 * HALF)
     ends = [c for c, _ in seen]

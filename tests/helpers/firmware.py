@@ -34,9 +34,11 @@ def latch(cycle: int, config: BoardConfig | None = None) -> int:
     return cycle + 1 + (config or quiet_config()).sync_delay_cycles
 
 
-def board(config: BoardConfig | None = None, sensors: int = 4, rotor_hz: float = 15.0) -> Board:
-    """A board on the quiet config."""
-    return Board(config or quiet_config(), sensor_count=sensors, device_id=0, seed=1, nominal_rotor_hz=rotor_hz)
+def board(config: BoardConfig | None = None, sensors: int = 4, rotor_hz: float = 15.0,
+          native: bool | None = None) -> Board:
+    """A board on the quiet config (``native``: as Board's; False for tests that look inside the Python chip)."""
+    return Board(config or quiet_config(), sensor_count=sensors, device_id=0, seed=1, nominal_rotor_hz=rotor_hz,
+                 native=native)
 
 
 def pulse(start: int, width: int, sensors) -> list[tuple[int, int, bool]]:
