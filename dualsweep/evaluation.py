@@ -2,6 +2,14 @@
 
 Only this module reads ground truth; the firmware and the host never do. Board time is mapped back
 to emulated time through the board's own crystal (``Board.tick_to_ps``), as an ideal observer would.
+
+The truth is looked up in batches: `add_pose` returns its PoseRecord at once, but the record's truth
+fields (TRUTH_FIELDS) and the running error figures are filled in for every pose waiting, with one
+vectorised trajectory evaluation per object, when any waiting record's truth field is first read, when
+`last_error_m` or `summary` is asked for, or when FLUSH_POSES are waiting. Every figure is the same to
+the bit as scoring each pose on its own (`score_one` keeps that straightforward path; the identity
+tests compare the two): the trajectories are elementwise in time, the 3-vector norms are the
+sequential sum numpy's dot gives, and the rotation angle's matrix products go through the same matmul.
 """
 from __future__ import annotations
 
@@ -12,11 +20,14 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from host.geometry import quaternion_from_rotation
+from host.geometry import quaternion_from_rotation, quaternion_of
 
 from .running_stats import DecimatedSample, Quantiles
 
 KEEP_PAST_PS = 10 * 10**12  # crossings and frame traces older than this are never named by a new pose
+FLUSH_POSES = 256           # poses waiting for their truth at most: amortises numpy's per-call cost, bounds memory
+_ORIGIN = np.zeros(3)
+TRUTH_FIELDS = ("true_position", "true_quaternion", "position_error_m", "orientation_error_rad", "range_m")
 
 
 @dataclass(frozen=True)
@@ -41,6 +52,21 @@ class PoseRecord:
     station: int = 0                # the base station whose sweep gave the pose
     stations: tuple[int, ...] = (0,)  # the stations whose sweeps the estimate used
     sensor: int | None = None         # per pulse: the sensor whose crossing gave the pose (None: a whole sweep)
+
+    def __getattr__(self, name: str):
+        # Reached only for an attribute the record does not hold: a truth field of a pose still waiting
+        # in its evaluator's batch (see the module docstring). Scoring the batch fills it in.
+        batch = self.__dict__.get("_batch")
+        if batch is None or name not in TRUTH_FIELDS:
+            raise AttributeError(f"{type(self).__name__!s} has no attribute {name!r}")
+        batch.score()
+        return self.__dict__[name]
+
+    def __getstate__(self) -> dict:
+        """Pickled and copied whole: the truth is scored first."""
+        if "_batch" in self.__dict__:
+            self.__dict__["_batch"].score()
+        return dict(self.__dict__)
 
 
 STAGES = ("sweep_wait", "firmware", "uart", "usb_bridge")
@@ -84,6 +110,37 @@ def rotation_angle(Ra: np.ndarray, Rb: np.ndarray) -> float:
     return float(math.acos(min(1.0, max(-1.0, c))))
 
 
+def _norms(v: np.ndarray) -> np.ndarray:
+    """Euclidean norms of 3-vectors (N, 3), each equal to the bit to np.linalg.norm of the row (whose
+    dot sums the squares in order, without a fused multiply-add)."""
+    sq = v * v
+    return np.sqrt((sq[:, 0] + sq[:, 1]) + sq[:, 2])
+
+
+def _rotation_angles(Ra: np.ndarray, Rb: np.ndarray) -> list[float]:
+    """rotation_angle of each pair (N, 3, 3): the same matmul per pair, the trace summed in numpy's
+    order, the arccos from math (numpy's may differ in the last place)."""
+    prod = np.matmul(Ra.transpose(0, 2, 1), Rb)
+    c = ((prod[:, 0, 0] + prod[:, 1, 1]) + prod[:, 2, 2] - 1.0) / 2.0
+    return [math.acos(min(1.0, max(-1.0, v))) for v in c.tolist()]
+
+
+class _Batch:
+    """Poses waiting for their truth: the records, and what scoring them needs."""
+
+    def __init__(self, evaluator: Evaluator) -> None:
+        self.evaluator = evaluator
+        self.records: list[PoseRecord] = []
+        self.times_ps: list[int] = []
+        self.rotations: list[np.ndarray] = []   # estimated R (3, 3)
+        self.done = False
+
+    def score(self) -> None:
+        """Fill in every waiting record's truth and the evaluator's running figures."""
+        if not self.done:
+            self.evaluator._score_batch()
+
+
 class Evaluator:
     """Collects the host's poses and the world's crossings, and scores them."""
 
@@ -105,7 +162,8 @@ class Evaluator:
         self.latencies = Quantiles()   # per laser crossing: crossing → its Sweep's bytes at the host
         self.recent_latencies: deque[float] = deque(maxlen=200)
         self.stages = {name: Quantiles() for name in STAGES}
-        self.last_error_m = math.nan
+        self._last_error_m = math.nan
+        self._batch = _Batch(self)
         self.pose_count = 0
         self._error_sq = self._rotation_sq = 0.0
         self._error_max = -math.inf
@@ -139,13 +197,39 @@ class Evaluator:
                 del frames[next(iter(frames))]
 
     def add_pose(self, output, arrival_ps: int, host_s: float, tick_hz: float) -> PoseRecord:
-        """Score one pose output of the host pipeline against the truth at its own instant."""
+        """Score one pose output of the host pipeline against the truth at its own instant (the truth
+        fields are filled in with the batch's, see the module docstring)."""
+        t_ps, latency, sensor = self._match_crossings(output, arrival_ps, tick_hz)
+        est = output.estimate
+        record = object.__new__(PoseRecord)   # its truth fields come with the batch
+        record.__dict__.update(
+            time_s=t_ps * 1e-12, object_id=output.object_id,
+            position=tuple(np.asarray(est.position, float).tolist()),
+            quaternion=tuple(np.asarray(est.quaternion, float).tolist()),
+            ambiguous=bool(est.ambiguous), flags=int(est.flags),
+            latency_s=latency, seen=tuple(output.seen), rms_residual=float(est.rms_residual),
+            calibrated=bool(output.calibrated), station=output.station, stations=tuple(output.stations),
+            sensor=sensor, _batch=self._batch)
+        batch = self._batch
+        batch.records.append(record)
+        batch.times_ps.append(t_ps)
+        batch.rotations.append(np.array(est.rotation, float))  # a copy: the host may reuse its array
+        if self.records is not None:
+            self.records.append(record)
+        self.plot_sample.add(record)
+        self.host_seconds.add(host_s)
+        self.pose_count += 1
+        self._ambiguous += record.ambiguous
+        if len(batch.records) >= FLUSH_POSES:
+            self._score_batch()
+        return record
+
+    def _match_crossings(self, output, arrival_ps: int, tick_hz: float) -> tuple[int, float, int | None]:
+        """The pose's emulated time; its sweep's (or pulse's) true crossings into the latency figures;
+        the pose's own latency (NaN: no crossing found) and sensor."""
         est = output.estimate
         board = self.boards[output.object_id]
         t_ps = board.tick_to_ps(int(round(est.time_s * tick_hz)))
-        R_true, p_true = self.world.pose_at(output.object_id, t_ps)
-        p_est = np.asarray(est.position, float)
-        R_est = np.asarray(est.rotation, float)
         # The sweep's sensors are crossed within a few milliseconds of each other; an eighth of a
         # revolution around the estimate's time holds them and no other sweep's.
         window = self.world.rotor_period_ps // 8
@@ -167,22 +251,77 @@ class Evaluator:
         # processing is kept apart in host_seconds.
         latency = (arrival_ps - times[first]) * 1e-12 if first < last else math.nan
         frame = self._frames[output.object_id].pop(output.seq, None)
-        for crossing_ps in times[first:last]:
-            self.latencies.add((arrival_ps - crossing_ps) * 1e-12)
-            self.recent_latencies.append((arrival_ps - crossing_ps) * 1e-12)
+        crossings = times[first:last]
+        if crossings:
+            # Per crossing, in order: as adding them one by one (Quantiles.extend keeps the order).
+            lat = [(arrival_ps - crossing_ps) * 1e-12 for crossing_ps in crossings]
+            self.latencies.extend(lat)
+            self.recent_latencies.extend(lat)
             if frame is not None and (frame.window_close_ps is not None or sensor is not None):
                 # A Crossing frame waits for no window: its trace's "close" is its pulse's falling-edge
                 # capture, so "sweep_wait" is the pulse's second half (none known: nothing)
-                close = frame.window_close_ps if frame.window_close_ps is not None else crossing_ps
-                for name, begin, end in (("sweep_wait", crossing_ps, close),
-                                         ("firmware", close, frame.queued_ps),
-                                         ("uart", frame.queued_ps, frame.last_byte_end_ps),
+                closes = ([frame.window_close_ps] * len(crossings) if frame.window_close_ps is not None
+                          else crossings)
+                self.stages["sweep_wait"].extend([(close - c) * 1e-12 for c, close in zip(crossings, closes)])
+                self.stages["firmware"].extend([(frame.queued_ps - close) * 1e-12 for close in closes])
+                for name, begin, end in (("uart", frame.queued_ps, frame.last_byte_end_ps),
                                          ("usb_bridge", frame.last_byte_end_ps, frame.delivered_ps)):
-                    self.stages[name].add((end - begin) * 1e-12)
+                    self.stages[name].extend([(end - begin) * 1e-12] * len(crossings))
+        return t_ps, latency, sensor
+
+    def _score_batch(self) -> None:
+        """The truth of every waiting pose, one trajectory evaluation per object; the running figures
+        are summed in pose order, as one by one."""
+        batch, self._batch = self._batch, _Batch(self)
+        batch.done = True
+        n = len(batch.records)
+        if not n:
+            return
+        rot_true = np.empty((n, 3, 3))
+        p_true = np.empty((n, 3))
+        objects = [r.object_id for r in batch.records]
+        for object_id in set(objects):
+            rows = [i for i, o in enumerate(objects) if o == object_id]
+            rot, p = self.world.poses_at(object_id, [batch.times_ps[i] for i in rows])
+            rot_true[rows], p_true[rows] = rot, p
+        p_est = np.array([r.position for r in batch.records])
+        stations = np.array([self._station_position.get(r.station, _ORIGIN) for r in batch.records])
+        errors = _norms(p_est - p_true).tolist()
+        ranges = _norms(p_true - stations).tolist()
+        angles = _rotation_angles(np.array(batch.rotations), rot_true)
+        for record, R, p, err, angle, rng in zip(batch.records, rot_true.reshape(n, 9).tolist(), p_true.tolist(),
+                                                 errors, angles, ranges):
+            d = record.__dict__
+            del d["_batch"]
+            d.update(true_position=tuple(p), true_quaternion=tuple(quaternion_of(R).tolist()),
+                     position_error_m=err, orientation_error_rad=angle, range_m=rng)
+            self._error_sq += err ** 2
+            self._rotation_sq += angle ** 2
+            self._error_max = max(self._error_max, err)
+            self._error_sq_by_calibration[record.calibrated] += err ** 2
+            self._count_by_calibration[record.calibrated] += 1
+        self._last_error_m = errors[-1]
+
+    @property
+    def last_error_m(self) -> float:
+        """The position error (m) of the latest pose (NaN: none yet)."""
+        self._score_batch()
+        return self._last_error_m
+
+    def score_one(self, output, arrival_ps: int, host_s: float, tick_hz: float) -> PoseRecord:
+        """add_pose the straightforward way, for checking it: the truth of this pose alone, at once."""
+        self._score_batch()
+        est = output.estimate
+        t_ps, latency, sensor = self._match_crossings(output, arrival_ps, tick_hz)
+        R_true, p_true = self.world.pose_at(output.object_id, t_ps)
+        p_est = np.asarray(est.position, float)
+        R_est = np.asarray(est.rotation, float)
+        station = output.station
         record = PoseRecord(
             time_s=t_ps * 1e-12, object_id=output.object_id,
             position=tuple(float(v) for v in p_est), quaternion=tuple(float(v) for v in est.quaternion),
-            true_position=tuple(float(v) for v in p_true), true_quaternion=tuple(float(v) for v in quaternion_from_rotation(R_true)),
+            true_position=tuple(float(v) for v in p_true),
+            true_quaternion=tuple(float(v) for v in quaternion_from_rotation(R_true)),
             position_error_m=float(np.linalg.norm(p_est - p_true)),
             orientation_error_rad=rotation_angle(R_est, R_true),
             range_m=float(np.linalg.norm(p_true - self._station_position.get(station, np.zeros(3)))),
@@ -193,7 +332,7 @@ class Evaluator:
             self.records.append(record)
         self.plot_sample.add(record)
         self.host_seconds.add(host_s)
-        self.last_error_m = record.position_error_m
+        self._last_error_m = record.position_error_m
         self.pose_count += 1
         self._error_sq += record.position_error_m ** 2
         self._rotation_sq += record.orientation_error_rad ** 2
@@ -205,6 +344,7 @@ class Evaluator:
 
     def summary(self, duration_s: float, wall_s: float, pipelines, seed: int) -> RunSummary:
         """The run's figures; latency is per laser crossing, its stages are medians."""
+        self._score_batch()
         n = self.pose_count
         arrivals = [p.stats.calibration_arrival_s.get(d, math.nan) for p in pipelines for d in p.devices] or [math.nan]
         lat = self.latencies

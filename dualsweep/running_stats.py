@@ -39,6 +39,19 @@ class Quantiles:
         else:
             self._bin(value)
 
+    def extend(self, values: list[float]) -> None:
+        """Take several values; the same state as adding them one by one, in order."""
+        self.count += len(values)
+        if self._values is not None:
+            self._values.extend(values)
+            if len(self._values) > self.exact_limit:
+                for v in self._values:
+                    self._bin(v)
+                self._values = None
+        else:
+            for v in values:
+                self._bin(v)
+
     def _bin(self, value: float) -> None:
         if value <= 0.0:
             self._zeros += 1  # a duration cannot be negative; zero has no logarithm

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Sequence
 
 import numpy as np
 import simpy
@@ -46,6 +47,17 @@ class Crossing:
     position: np.ndarray  # (3,) the sensor in the room frame, metres
     lit: bool = True      # the fan's light reached it (in the fan, facing, not occluded, not dropped)
     station: int = 0      # the base station's id (sync code); angle_rad is in its frame
+
+
+def _check_object_ids(object_ids, count: int) -> list[int]:
+    if object_ids is None:
+        return list(range(count))
+    ids = list(object_ids)
+    if len(ids) != count:
+        raise ValueError(f"object_ids {ids}: need one id per object, {count} objects")
+    if any(not isinstance(i, (int, np.integer)) or isinstance(i, bool) or i < 0 for i in ids) or len(set(ids)) != count:
+        raise ValueError(f"object_ids {ids}: must be distinct integers >= 0")
+    return [int(i) for i in ids]
 
 
 class _Object:
@@ -144,13 +156,19 @@ class _Light:
 class World:
     """The emulated world of 1..4 base stations and their tracked objects (see module docstring)."""
 
-    def __init__(self, config: WorldConfig, seed: int):
+    def __init__(self, config: WorldConfig, seed: int, object_ids: Sequence[int] | None = None):
+        """`object_ids`: each of config.objects' id (default 0, 1, ...). A world of a sub-list of a rig's
+        objects with their ids in the full list gives those objects' edges and crossings exactly as the
+        full world does (every random stream is the object's and sensor's own), so objects can be
+        spread over processes."""
         self.config, self.seed = config, seed
+        object_ids = _check_object_ids(object_ids, len(config.objects))
         self.env = simpy.Environment()
         self.stations = self._build_stations(config, seed)
         self.timeline = self.stations[0].timeline
         self.rotor_period_ps = round(1e12 / config.rotor_rate_hz)
-        self.objects = [_Object(i, oc, seed, len(self.stations)) for i, oc in enumerate(config.objects)]
+        self.objects = [_Object(i, oc, seed, len(self.stations)) for i, oc in zip(object_ids, config.objects)]
+        self._by_id = {obj.object_id: obj for obj in self.objects}
         fe = config.front_end
         self._gain = fe.transimpedance_ohm * fe.responsivity_a_w * fe.area_m2    # V per W/m^2
         self._v_hi, self._v_lo = fe.threshold_v + fe.hysteresis_v / 2, fe.threshold_v - fe.hysteresis_v / 2
@@ -222,8 +240,21 @@ class World:
 
     def pose_at(self, object_id: int, time_ps: int) -> tuple[np.ndarray, np.ndarray]:
         """Ground-truth pose of an object in the room frame: (R (3, 3) object->room, p (3,))."""
-        rot, p = self.objects[object_id].trajectory.pose(np.array([time_ps * 1e-12]))
+        rot, p = self._object(object_id).trajectory.pose(np.array([time_ps * 1e-12]))
         return np.array(rot[0]), np.array(p[0])
+
+    def poses_at(self, object_id: int, times_ps) -> tuple[np.ndarray, np.ndarray]:
+        """Ground-truth poses at many times in one vectorised call: (R (M, 3, 3), p (M, 3)), row i equal
+        to the bit to pose_at(object_id, times_ps[i]) (the trajectories are elementwise in time)."""
+        t = np.array([time_ps * 1e-12 for time_ps in times_ps], float)  # the same int -> s rounding as pose_at
+        rot, p = self._object(object_id).trajectory.pose(t)
+        return np.ascontiguousarray(rot), np.ascontiguousarray(p)
+
+    def _object(self, object_id: int) -> _Object:
+        try:
+            return self._by_id[object_id]
+        except KeyError:
+            raise KeyError(f"object_id {object_id}: this world has objects {sorted(self._by_id)}") from None
 
     @property
     def crossings(self) -> list[Crossing]:
