@@ -20,7 +20,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from host.geometry import quaternion_from_rotation, quaternion_of
+from host.geometry import quaternion_from_rotation
 
 from .running_stats import DecimatedSample, Quantiles
 
@@ -125,6 +125,32 @@ def _rotation_angles(Ra: np.ndarray, Rb: np.ndarray) -> list[float]:
     return [math.acos(min(1.0, max(-1.0, v))) for v in c.tolist()]
 
 
+def _quaternions(R: np.ndarray) -> np.ndarray:
+    """host.geometry.quaternion_of for each rotation (N, 3, 3) at once, the same operations in the
+    same order on each, so every quaternion (N, 4) is equal to the bit."""
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = R.reshape(-1, 9).T
+    trace = (r00 + r11) + r22
+    k, big = np.zeros(len(trace), int), trace
+    for i, d in ((1, r00), (2, r11), (3, r22)):  # the first largest wins ties, as there
+        greater = d > big
+        k, big = np.where(greater, i, k), np.where(greater, d, big)
+    q = np.empty((len(trace), 4))
+    for branch, (lead, rest, slots) in enumerate((
+            (1.0 + trace, (r21 - r12, r02 - r20, r10 - r01), (1, 2, 3)),
+            (((1.0 + r00) - r11) - r22, (r21 - r12, r01 + r10, r02 + r20), (0, 2, 3)),
+            (((1.0 + r11) - r00) - r22, (r02 - r20, r01 + r10, r12 + r21), (0, 1, 3)),
+            (((1.0 + r22) - r00) - r11, (r10 - r01, r02 + r20, r12 + r21), (0, 1, 2)))):
+        m = k == branch
+        if m.any():
+            sv = 2.0 * np.sqrt(np.maximum(lead[m], 0.0))
+            q[m, branch] = 0.25 * sv
+            for slot, v in zip(slots, rest):
+                q[m, slot] = v[m] / sv
+    n = np.sqrt(((q[:, 0] * q[:, 0] + q[:, 1] * q[:, 1]) + q[:, 2] * q[:, 2]) + q[:, 3] * q[:, 3])
+    n = np.where(q[:, 0] < 0, -n, n)
+    return q / n[:, None]
+
+
 class _Batch:
     """Poses waiting for their truth: the records, and what scoring them needs."""
 
@@ -159,9 +185,12 @@ class Evaluator:
         self._sensor_crossings: dict[tuple[int, int, int, int], list[int]] = defaultdict(list)
         self._station_position = {bs.station_id: np.array(bs.position_m) for bs in world.config.base_stations}
         self._frames: list[dict[int, object]] = [{} for _ in boards]  # per board: seq → FrameTrace
-        self.latencies = Quantiles()   # per laser crossing: crossing → its Sweep's bytes at the host
+        self._latencies = Quantiles()   # per laser crossing: crossing → its Sweep's bytes at the host
         self.recent_latencies: deque[float] = deque(maxlen=200)
-        self.stages = {name: Quantiles() for name in STAGES}
+        self._stages = {name: Quantiles() for name in STAGES}
+        # Values not yet in those (plain lists are cheaper per pose), taken in with each batch, in order.
+        self._latencies_waiting: list[float] = []
+        self._stages_waiting: dict[str, list[float]] = {name: [] for name in STAGES}
         self._last_error_m = math.nan
         self._batch = _Batch(self)
         self.pose_count = 0
@@ -255,23 +284,30 @@ class Evaluator:
         if crossings:
             # Per crossing, in order: as adding them one by one (Quantiles.extend keeps the order).
             lat = [(arrival_ps - crossing_ps) * 1e-12 for crossing_ps in crossings]
-            self.latencies.extend(lat)
+            self._latencies_waiting += lat
             self.recent_latencies.extend(lat)
             if frame is not None and (frame.window_close_ps is not None or sensor is not None):
                 # A Crossing frame waits for no window: its trace's "close" is its pulse's falling-edge
                 # capture, so "sweep_wait" is the pulse's second half (none known: nothing)
                 closes = ([frame.window_close_ps] * len(crossings) if frame.window_close_ps is not None
                           else crossings)
-                self.stages["sweep_wait"].extend([(close - c) * 1e-12 for c, close in zip(crossings, closes)])
-                self.stages["firmware"].extend([(frame.queued_ps - close) * 1e-12 for close in closes])
-                for name, begin, end in (("uart", frame.queued_ps, frame.last_byte_end_ps),
-                                         ("usb_bridge", frame.last_byte_end_ps, frame.delivered_ps)):
-                    self.stages[name].extend([(end - begin) * 1e-12] * len(crossings))
+                stages = self._stages_waiting
+                stages["sweep_wait"] += [(close - c) * 1e-12 for c, close in zip(crossings, closes)]
+                stages["firmware"] += [(frame.queued_ps - close) * 1e-12 for close in closes]
+                stages["uart"] += [(frame.last_byte_end_ps - frame.queued_ps) * 1e-12] * len(crossings)
+                stages["usb_bridge"] += [(frame.delivered_ps - frame.last_byte_end_ps) * 1e-12] * len(crossings)
         return t_ps, latency, sensor
 
     def _score_batch(self) -> None:
         """The truth of every waiting pose, one trajectory evaluation per object; the running figures
         are summed in pose order, as one by one."""
+        if self._latencies_waiting:
+            self._latencies.extend(self._latencies_waiting)
+            self._latencies_waiting = []
+        for name, waiting in self._stages_waiting.items():
+            if waiting:
+                self._stages[name].extend(waiting)
+                self._stages_waiting[name] = []
         batch, self._batch = self._batch, _Batch(self)
         batch.done = True
         n = len(batch.records)
@@ -289,11 +325,11 @@ class Evaluator:
         errors = _norms(p_est - p_true).tolist()
         ranges = _norms(p_true - stations).tolist()
         angles = _rotation_angles(np.array(batch.rotations), rot_true)
-        for record, R, p, err, angle, rng in zip(batch.records, rot_true.reshape(n, 9).tolist(), p_true.tolist(),
+        for record, q, p, err, angle, rng in zip(batch.records, _quaternions(rot_true).tolist(), p_true.tolist(),
                                                  errors, angles, ranges):
             d = record.__dict__
             del d["_batch"]
-            d.update(true_position=tuple(p), true_quaternion=tuple(quaternion_of(R).tolist()),
+            d.update(true_position=tuple(p), true_quaternion=tuple(q),
                      position_error_m=err, orientation_error_rad=angle, range_m=rng)
             self._error_sq += err ** 2
             self._rotation_sq += angle ** 2
@@ -301,6 +337,18 @@ class Evaluator:
             self._error_sq_by_calibration[record.calibrated] += err ** 2
             self._count_by_calibration[record.calibrated] += 1
         self._last_error_m = errors[-1]
+
+    @property
+    def latencies(self) -> Quantiles:
+        """Latency per laser crossing: the crossing to its Sweep's bytes at the host, s."""
+        self._score_batch()
+        return self._latencies
+
+    @property
+    def stages(self) -> dict[str, Quantiles]:
+        """The latency's split (STAGES), per crossing, s."""
+        self._score_batch()
+        return self._stages
 
     @property
     def last_error_m(self) -> float:
