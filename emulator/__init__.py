@@ -1,6 +1,6 @@
 """The physical world: base station, optics, photodiode front ends, down to comparator edges."""
 from .config import WorldConfig
 from .edges import Edge
-from .world import Crossing, World
+from .world import Crossing, EdgeColumns, World
 
-__all__ = ["Crossing", "Edge", "World", "WorldConfig"]
+__all__ = ["Crossing", "Edge", "EdgeColumns", "World", "WorldConfig"]

@@ -60,6 +60,20 @@ def _check_object_ids(object_ids, count: int) -> list[int]:
     return [int(i) for i in ids]
 
 
+@dataclass(frozen=True)
+class EdgeColumns:
+    """Edges as columns (n,), in `advance`'s order: row i is Edge(time_ps[i], object_id[i], sensor[i], rising[i])."""
+
+    time_ps: np.ndarray    # int64, emulated ps
+    object_id: np.ndarray  # int64
+    sensor: np.ndarray     # int64
+    rising: np.ndarray     # bool
+
+
+_NO_EDGES = EdgeColumns(np.empty(0, np.int64), np.empty(0, np.int64), np.empty(0, np.int64), np.empty(0, bool))
+_CROSSING_FIELDS = ("time_ps", "object_id", "sensor", "axis", "angle_rad", "position", "lit", "station")
+
+
 class _Object:
     def __init__(self, object_id: int, oc, seed: int, n_stations: int = 1):
         self.object_id = object_id
@@ -81,6 +95,13 @@ class _Object:
         pos = np.swapaxes(rot @ self.constellation.positions.T, 1, 2) + p[:, None, :]
         nrm = np.swapaxes(rot @ self.constellation.normals.T, 1, 2)
         return pos, nrm, rot, p
+
+    def positions_at_own_times(self, t_s: np.ndarray) -> np.ndarray:
+        """The positions of sensors_at_own_times alone (the crossing solver needs no normals)."""
+        shape = t_s.shape
+        rot, p = self.trajectory.pose(t_s.ravel())
+        rot, p = rot.reshape(shape + (3, 3)), p.reshape(shape + (3,))
+        return (rot @ self.constellation.positions[:, :, None])[..., 0] + p
 
     def sensors_at_own_times(self, t_s: np.ndarray):
         """Sensor s at time t_s[..., s]: positions, normals (..., S, 3), poses (..., S, 3, 3), (..., S, 3)."""
@@ -226,6 +247,14 @@ class World:
 
     def advance(self, until_ps: int) -> list[Edge]:
         """Run up to until_ps; every edge with previous until <= time_ps < until_ps, sorted."""
+        rows = self.advance_columns(until_ps)
+        if not len(rows.time_ps):
+            return []
+        return list(map(Edge, rows.time_ps.tolist(), rows.object_id.tolist(), rows.sensor.tolist(),
+                        rows.rising.tolist()))
+
+    def advance_columns(self, until_ps: int) -> EdgeColumns:
+        """`advance` as numpy columns, without an Edge object per edge (for consumers that take arrays)."""
         until_ps = int(until_ps)
         if until_ps < self._until:
             raise ValueError(f"advance(until_ps={until_ps}): time only moves forward (now {self._until})")
@@ -234,9 +263,8 @@ class World:
         self._until = until_ps
         rows = self._edges.pop_before(until_ps)
         if rows is None:
-            return []
-        return list(map(Edge, rows["time"].tolist(), rows["object"].tolist(), rows["sensor"].tolist(),
-                        rows["rising"].tolist()))
+            return _NO_EDGES
+        return EdgeColumns(rows["time"], rows["object"], rows["sensor"], rows["rising"])
 
     def pose_at(self, object_id: int, time_ps: int) -> tuple[np.ndarray, np.ndarray]:
         """Ground-truth pose of an object in the room frame: (R (3, 3) object->room, p (3,))."""
@@ -432,7 +460,7 @@ class World:
         ok = np.zeros((K, S), bool)
         previous = np.zeros((K, S))
         for _ in range(60):
-            pos, _, _, _ = obj.sensors_at_own_times((ch.origin + ch.time_of_angle(axis, angle)) * 1e-12)
+            pos = obj.positions_at_own_times((ch.origin + ch.time_of_angle(axis, angle)) * 1e-12)
             new = optics.plane_angle(st.to_station(pos) - center, axis, tilt)
             step = np.mod(new - angle + np.pi, 2 * np.pi) - np.pi
             ratio = np.divide(step, previous, out=np.zeros_like(step), where=np.abs(previous) > 1e-11)
@@ -474,7 +502,7 @@ class World:
             speed = np.cos(tilt) * np.sum(optics.central_ray(angle, axis) * q, -1) * rate       # m/ps
             if not obj.trajectory.is_static:
                 h = 1e-6  # a forward difference is plenty: n . v changes the width by < 1 %
-                p_plus, _, _, _ = obj.sensors_at_own_times(t_s + h)
+                p_plus = obj.positions_at_own_times(t_s + h)
                 vel = st.to_station(p_plus - pos_room, direction=True) / h * 1e-12             # m/ps
                 speed = speed - np.sum(optics.normal(angle, axis, tilt) * vel, -1)
             w = optics.beam_radius(r, laser.waist_radius_m, laser.waist_distance_m, laser.divergence_rad)
@@ -543,6 +571,12 @@ class World:
     def _collect_crossings(self) -> None:
         rows = self._crossings.pop_before(self._until)
         if rows is not None:
-            self._taken += map(Crossing, rows["time"].tolist(), rows["object"].tolist(), rows["sensor"].tolist(),
-                               rows["axis"].tolist(), rows["angle"].tolist(), list(rows["position"]),
-                               rows["lit"].tolist(), rows["station"].tolist())
+            # Filled in directly: a frozen dataclass's __init__ sets each field through object.__setattr__,
+            # which costs more than the rest of the world per crossing. The same fields, in order.
+            new, taken = object.__new__, self._taken
+            for values in zip(rows["time"].tolist(), rows["object"].tolist(), rows["sensor"].tolist(),
+                              rows["axis"].tolist(), rows["angle"].tolist(), list(rows["position"]),
+                              rows["lit"].tolist(), rows["station"].tolist()):
+                crossing = new(Crossing)
+                crossing.__dict__.update(zip(_CROSSING_FIELDS, values))
+                taken.append(crossing)
