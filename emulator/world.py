@@ -13,6 +13,7 @@ station's are its own, and each goes into the first step whose end is past its o
 """
 from __future__ import annotations
 
+import bisect
 import math
 from dataclasses import dataclass
 from typing import Sequence
@@ -136,10 +137,17 @@ class _Station:
 
 
 class _Pending:
-    """Rows produced ahead of time (numpy columns), handed out in (time, object, sensor) order."""
+    """Rows produced ahead of time (numpy columns), handed out in (time, object, sensor) order, as
+    columns or as objects (`make`: per-column lists -> one object per row).
 
-    def __init__(self):
+    The rows are sorted once per batch of new rows (a producer's chunk), and turned into Python lists
+    then; each hand-out is a bisection and slices. The objects are made as they are handed out, so
+    they live no longer than their consumer keeps them."""
+
+    def __init__(self, make):
+        self.make = make
         self.rows: dict | None = None
+        self.lists: dict = {}    # rows as Python lists (the times for bisection, every column for `make`)
         self.start = 0          # rows before this were handed out
         self.new: list[dict] = []
 
@@ -147,22 +155,51 @@ class _Pending:
         if len(columns["time"]):
             self.new.append(columns)
 
-    def pop_before(self, t: int) -> dict | None:
-        """The rows with time < t, sorted; None if there are none."""
+    def _take(self, t: int) -> tuple[int, int] | None:
         if self.new:
             parts = ([{k: v[self.start:] for k, v in self.rows.items()}] if self.rows else []) + self.new
             rows = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
             order = np.lexsort((rows["sensor"], rows["object"], rows["time"]))
             self.rows, self.start, self.new = {k: v[order] for k, v in rows.items()}, 0, []
+            self.lists = {k: (list(v) if v.ndim > 1 else v.tolist()) for k, v in self.rows.items()}
         if not self.rows:
             return None
-        time = self.rows["time"]
-        if self.start >= len(time) or time[self.start] >= t:
+        begin, end = self.start, bisect.bisect_left(self.lists["time"], t, self.start)
+        if end == begin:
             return None
-        end = int(time.searchsorted(t))
-        out = {k: v[self.start:end] for k, v in self.rows.items()}
         self.start = end
-        return out
+        return begin, end
+
+    def pop_before(self, t: int) -> dict | None:
+        """The rows with time < t, sorted, as columns; None if there are none."""
+        span = self._take(t)
+        if span is None:
+            return None
+        return {k: v[span[0]:span[1]] for k, v in self.rows.items()}
+
+    def pop_objects_before(self, t: int) -> list:
+        """The rows with time < t, sorted, as objects."""
+        span = self._take(t)
+        if span is None:
+            return []
+        begin, end = span
+        return self.make({k: v[begin:end] for k, v in self.lists.items()})
+
+
+def _make_edges(rows: dict) -> list[Edge]:
+    return list(map(Edge, rows["time"], rows["object"], rows["sensor"], rows["rising"]))
+
+
+def _make_crossings(rows: dict) -> list[Crossing]:
+    # Filled in directly: a frozen dataclass's __init__ sets each field through object.__setattr__,
+    # which costs more than the rest of the world per crossing. The same fields, in order.
+    new, out = object.__new__, []
+    for values in zip(rows["time"], rows["object"], rows["sensor"], rows["axis"], rows["angle"], rows["position"],
+                      rows["lit"], rows["station"]):
+        crossing = new(Crossing)
+        crossing.__dict__.update(zip(_CROSSING_FIELDS, values))
+        out.append(crossing)
+    return out
 
 
 class _Light:
@@ -213,8 +250,8 @@ class World:
         # A free-running station produces each chunk this long before its origin: the front-end step
         # that takes it (the first whose end is past that origin) may start two station-0 chunks before.
         self._lead_ps = int((2 * REVS_PER_CHUNK + 2) * 1e12 / config.rotor_rate_hz * 1.05)
-        self._edges = _Pending()
-        self._crossings = _Pending()
+        self._edges = _Pending(_make_edges)
+        self._crossings = _Pending(_make_crossings)
         self._taken: list[Crossing] = []
         self._until = 0
         self._next_wake = 0   # the earliest time a producer waits for (front ends follow producers)
@@ -247,24 +284,24 @@ class World:
 
     def advance(self, until_ps: int) -> list[Edge]:
         """Run up to until_ps; every edge with previous until <= time_ps < until_ps, sorted."""
-        rows = self.advance_columns(until_ps)
-        if not len(rows.time_ps):
-            return []
-        return list(map(Edge, rows.time_ps.tolist(), rows.object_id.tolist(), rows.sensor.tolist(),
-                        rows.rising.tolist()))
+        self._run_to(until_ps)
+        return self._edges.pop_objects_before(self._until)
 
     def advance_columns(self, until_ps: int) -> EdgeColumns:
         """`advance` as numpy columns, without an Edge object per edge (for consumers that take arrays)."""
+        self._run_to(until_ps)
+        rows = self._edges.pop_before(self._until)
+        if rows is None:
+            return _NO_EDGES
+        return EdgeColumns(rows["time"], rows["object"], rows["sensor"], rows["rising"])
+
+    def _run_to(self, until_ps: int) -> None:
         until_ps = int(until_ps)
         if until_ps < self._until:
             raise ValueError(f"advance(until_ps={until_ps}): time only moves forward (now {self._until})")
         if until_ps > self._next_wake:  # else no process is due before until_ps: skip SimPy's overhead
             self.env.run(until=until_ps)
         self._until = until_ps
-        rows = self._edges.pop_before(until_ps)
-        if rows is None:
-            return _NO_EDGES
-        return EdgeColumns(rows["time"], rows["object"], rows["sensor"], rows["rising"])
 
     def pose_at(self, object_id: int, time_ps: int) -> tuple[np.ndarray, np.ndarray]:
         """Ground-truth pose of an object in the room frame: (R (3, 3) object->room, p (3,))."""
@@ -569,14 +606,4 @@ class World:
         return out
 
     def _collect_crossings(self) -> None:
-        rows = self._crossings.pop_before(self._until)
-        if rows is not None:
-            # Filled in directly: a frozen dataclass's __init__ sets each field through object.__setattr__,
-            # which costs more than the rest of the world per crossing. The same fields, in order.
-            new, taken = object.__new__, self._taken
-            for values in zip(rows["time"].tolist(), rows["object"].tolist(), rows["sensor"].tolist(),
-                              rows["axis"].tolist(), rows["angle"].tolist(), list(rows["position"]),
-                              rows["lit"].tolist(), rows["station"].tolist()):
-                crossing = new(Crossing)
-                crossing.__dict__.update(zip(_CROSSING_FIELDS, values))
-                taken.append(crossing)
+        self._taken += self._crossings.pop_objects_before(self._until)
