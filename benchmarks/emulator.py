@@ -3,7 +3,8 @@
     python benchmarks/emulator.py
 
 One object with 4 sensors at 15 Hz (static and moving), then 1, 10 and 100 moving objects, so the
-cost per object x sensor shows. Medians of several runs; `rows()` for benchmarks/run.py. Time is
+cost per object x sensor shows, and the first moving case again taking the edges as numpy columns
+(what an Edge object per edge costs). Medians of several runs; `rows()` for benchmarks/run.py. Time is
 the process's CPU time (the machine is shared; wall time under contention says little), advancing
 in 10 ms steps as a consumer would.
 """
@@ -35,35 +36,38 @@ def _table(preset: str, objects: int, moving: bool) -> dict:
     return table
 
 
-def _run(cfg: WorldConfig, duration_s: float) -> tuple[float, int]:
-    """CPU seconds (this process) to emulate duration_s, and the edges produced."""
+def _run(cfg: WorldConfig, duration_s: float, columns: bool = False) -> tuple[float, int]:
+    """CPU seconds (this process) to emulate duration_s, and the edges produced; `columns`: the edges
+    taken as numpy columns (World.advance_columns), without an Edge object each."""
     start = time.process_time()
     world = World(cfg, 1)
     edges = 0
     for k in range(1, round(duration_s / STEP_S) + 1):
-        edges += len(world.advance(round(k * STEP_S * 1e12)))
+        until = round(k * STEP_S * 1e12)
+        edges += len(world.advance_columns(until).time_ps) if columns else len(world.advance(until))
         world.take_crossings()
     return time.process_time() - start, edges
 
 
 # Emulated durations are many times the world's look-ahead (two chunks of 64 revolutions, 8.5 s at
 # 15 Hz, computed at the start), so the figures are the steady cost, not the start-up.
-CASES = [  # (label, preset, objects, moving, emulated seconds)
-    ("1 object, 4 sensors, static, ideal", "ideal", 1, False, 120.0),
-    ("1 object, 4 sensors, moving, paper", "paper", 1, True, 120.0),
-    ("10 objects, moving, paper", "paper", 10, True, 60.0),
-    ("100 objects, moving, paper", "paper", 100, True, 30.0),
+CASES = [  # (label, preset, objects, moving, emulated seconds, edges as columns)
+    ("1 object, 4 sensors, static, ideal", "ideal", 1, False, 120.0, False),
+    ("1 object, 4 sensors, moving, paper", "paper", 1, True, 120.0, False),
+    ("10 objects, moving, paper", "paper", 10, True, 60.0, False),
+    ("100 objects, moving, paper", "paper", 100, True, 30.0, False),
+    ("1 object, moving, paper, edge columns", "paper", 1, True, 120.0, True),
 ]
 
 
 def rows(repeats: int = 3) -> list[dict]:
     """One row per case: real-time factor (median of `repeats`), edges per second, cost per sensor."""
     out = []
-    for label, preset, n, moving, duration in CASES:
+    for label, preset, n, moving, duration, columns in CASES:
         cfg = WorldConfig.from_table(_table(preset, n, moving))
         walls, edges = [], 0
         for _ in range(repeats):
-            wall, edges = _run(cfg, duration)
+            wall, edges = _run(cfg, duration, columns)
             walls.append(wall)
         wall = statistics.median(walls)
         out.append({"benchmark": "emulator", "case": label, "objects": n, "sensors": 4 * n,
