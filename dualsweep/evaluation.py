@@ -20,11 +20,12 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from host.geometry import quaternion_from_rotation
+from host.geometry import quaternion_from_rotation, quaternion_of
 
 from .running_stats import DecimatedSample, Quantiles
 
 KEEP_PAST_PS = 10 * 10**12  # crossings and frame traces older than this are never named by a new pose
+SMALL_BATCH = 8             # fewer poses than this are scored in scalar form
 FLUSH_POSES = 256           # poses waiting for their truth at most: amortises numpy's per-call cost, bounds memory
 _ORIGIN = np.zeros(3)
 TRUTH_FIELDS = ("true_position", "true_quaternion", "position_error_m", "orientation_error_rad", "range_m")
@@ -115,6 +116,11 @@ def _norms(v: np.ndarray) -> np.ndarray:
     dot sums the squares in order, without a fused multiply-add)."""
     sq = v * v
     return np.sqrt((sq[:, 0] + sq[:, 1]) + sq[:, 2])
+
+
+def _norm3(v: list[float]) -> float:
+    """_norms of one 3-vector, in Python floats (the same operations, so the same bits)."""
+    return math.sqrt((v[0] * v[0] + v[1] * v[1]) + v[2] * v[2])
 
 
 def _rotation_angles(Ra: np.ndarray, Rb: np.ndarray) -> list[float]:
@@ -313,20 +319,31 @@ class Evaluator:
         n = len(batch.records)
         if not n:
             return
-        rot_true = np.empty((n, 3, 3))
-        p_true = np.empty((n, 3))
-        objects = [r.object_id for r in batch.records]
-        for object_id in set(objects):
-            rows = [i for i, o in enumerate(objects) if o == object_id]
-            rot, p = self.world.poses_at(object_id, [batch.times_ps[i] for i in rows])
-            rot_true[rows], p_true[rows] = rot, p
-        p_est = np.array([r.position for r in batch.records])
-        stations = np.array([self._station_position.get(r.station, _ORIGIN) for r in batch.records])
-        errors = _norms(p_est - p_true).tolist()
-        ranges = _norms(p_true - stations).tolist()
-        angles = _rotation_angles(np.array(batch.rotations), rot_true)
-        for record, q, p, err, angle, rng in zip(batch.records, _quaternions(rot_true).tolist(), p_true.tolist(),
-                                                 errors, angles, ranges):
+        records = batch.records
+        objects = [r.object_id for r in records]
+        if len(set(objects)) == 1:
+            rot_true, p_true = self.world.poses_at(objects[0], batch.times_ps)
+        else:
+            rot_true, p_true = np.empty((n, 3, 3)), np.empty((n, 3))
+            for object_id in set(objects):
+                rows = [i for i, o in enumerate(objects) if o == object_id]
+                rot_true[rows], p_true[rows] = self.world.poses_at(object_id, [batch.times_ps[i] for i in rows])
+        stations = [self._station_position.get(r.station, _ORIGIN) for r in records]
+        if n < SMALL_BATCH:
+            # A few poses (a listener reads each step's records): numpy's per-call cost would outweigh
+            # the vectorising, so the scalar forms, equal to the bit (see _norms and _quaternions).
+            p_list = p_true.tolist()
+            errors = [_norm3([a - b for a, b in zip(r.position, p)]) for r, p in zip(records, p_list)]
+            ranges = [_norm3([a - b for a, b in zip(p, st.tolist())]) for p, st in zip(p_list, stations)]
+            angles = [rotation_angle(R, Rt) for R, Rt in zip(batch.rotations, rot_true)]
+            quats = [quaternion_of(R).tolist() for R in rot_true.reshape(n, 9).tolist()]
+        else:
+            p_est = np.array([r.position for r in records])
+            errors = _norms(p_est - p_true).tolist()
+            ranges = _norms(p_true - np.array(stations)).tolist()
+            angles = _rotation_angles(np.array(batch.rotations), rot_true)
+            quats = _quaternions(rot_true).tolist()
+        for record, q, p, err, angle, rng in zip(records, quats, p_true.tolist(), errors, angles, ranges):
             d = record.__dict__
             del d["_batch"]
             d.update(true_position=tuple(p), true_quaternion=tuple(q),

@@ -63,7 +63,7 @@ def test_batched_truth_is_the_one_by_one_truth_to_the_bit(preset, objects, durat
     run, calls = _recorded_run(preset, objects, duration_s)
     reference, ref_summary = _replay(run, calls, "score_one")
     assert reference.pose_count > FLUSH_POSES // 4 and not math.isnan(ref_summary["position_rmse_m"])
-    for read_each in (0, 1, 7):
+    for read_each in (0, 1, 7, 11):  # batches of 256 (vectorised), 1 and 7 (scalar), 11 (vectorised, small)
         batched, summary = _replay(run, calls, "add_pose", read_each)
         assert repr(summary) == repr(ref_summary)
         assert [_bits(r) for r in batched.records] == [_bits(r) for r in reference.records]
