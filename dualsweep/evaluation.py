@@ -6,7 +6,9 @@ to emulated time through the board's own crystal (``Board.tick_to_ps``), as an i
 The truth is looked up in batches: `add_pose` returns its PoseRecord at once, but the record's truth
 fields (TRUTH_FIELDS) and the running error figures are filled in for every pose waiting, with one
 vectorised trajectory evaluation per object, when any waiting record's truth field is first read, when
-`last_error_m` or `summary` is asked for, or when FLUSH_POSES are waiting. Every figure is the same to
+`last_error_m`, `latencies`, `stages` or `summary` is asked for, or when FLUSH_POSES are waiting (fewer
+than SMALL_BATCH, as when a listener reads every step's records, are scored in scalar form, where
+numpy's per-call cost would outweigh vectorising). Every figure is the same to
 the bit as scoring each pose on its own (`score_one` keeps that straightforward path; the identity
 tests compare the two): the trajectories are elementwise in time, the 3-vector norms are the
 sequential sum numpy's dot gives, and the rotation angle's matrix products go through the same matmul.
@@ -190,7 +192,12 @@ class Evaluator:
         # (object, station id, axis, sensor) → sorted ps: a per-pulse pose is one sensor's crossing
         self._sensor_crossings: dict[tuple[int, int, int, int], list[int]] = defaultdict(list)
         self._station_position = {bs.station_id: np.array(bs.position_m) for bs in world.config.base_stations}
+        # boards[i] is the board of world.objects[i]; a pose names its object by id (a world of some of a
+        # rig's objects keeps their ids), so both are looked up by id
+        ids = [obj.object_id for obj in world.objects][:len(boards)]
+        self._board_of = dict(zip(ids, boards))
         self._frames: list[dict[int, object]] = [{} for _ in boards]  # per board: seq → FrameTrace
+        self._frames_of = dict(zip(ids, self._frames))
         self._latencies = Quantiles()   # per laser crossing: crossing → its Sweep's bytes at the host
         self.recent_latencies: deque[float] = deque(maxlen=200)
         self._stages = {name: Quantiles() for name in STAGES}
@@ -220,7 +227,7 @@ class Evaluator:
                     del times[:bisect.bisect_left(times, horizon)]
 
     def add_frame_trace(self, index: int, records) -> None:
-        """Remember the board's frame trace (firmware_model.board.FrameTrace), for the latency split; frames
+        """Remember board ``index``'s frame trace (firmware_model.board.FrameTrace), for the latency split; frames
         delivered long ago that no pose named (Status, replies, sweeps without a pose) are forgotten."""
         frames = self._frames[index]
         for record in records:
@@ -263,7 +270,7 @@ class Evaluator:
         """The pose's emulated time; its sweep's (or pulse's) true crossings into the latency figures;
         the pose's own latency (NaN: no crossing found) and sensor."""
         est = output.estimate
-        board = self.boards[output.object_id]
+        board = self._board_of[output.object_id]
         t_ps = board.tick_to_ps(int(round(est.time_s * tick_hz)))
         # The sweep's sensors are crossed within a few milliseconds of each other; an eighth of a
         # revolution around the estimate's time holds them and no other sweep's.
@@ -285,7 +292,7 @@ class Evaluator:
         # Up to the bytes reaching the host: emulated, so reproducible; the host's own (wall-clock)
         # processing is kept apart in host_seconds.
         latency = (arrival_ps - times[first]) * 1e-12 if first < last else math.nan
-        frame = self._frames[output.object_id].pop(output.seq, None)
+        frame = self._frames_of[output.object_id].pop(output.seq, None)
         crossings = times[first:last]
         if crossings:
             # Per crossing, in order: as adding them one by one (Quantiles.extend keeps the order).

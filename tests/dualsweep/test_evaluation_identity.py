@@ -5,6 +5,7 @@ import copy
 import dataclasses
 import math
 import pickle
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -14,6 +15,7 @@ from dualsweep.evaluation import (FLUSH_POSES, Evaluator, PoseRecord, _norms, _q
 from dualsweep.rig import load_rig, with_object_count
 from dualsweep.run import RigRun, RunOptions
 from dualsweep.running_stats import Quantiles
+from emulator import World
 from emulator.trajectory import quat_to_matrix, rotvec_to_matrix
 from host.geometry import quaternion_from_rotation
 
@@ -134,3 +136,29 @@ def test_quantiles_extend_is_adding_one_by_one_across_the_switch_to_bins():
         few_one.add(v)
     few_many.extend(values[:50])
     assert few_many.percentile(37) == few_one.percentile(37) == float(np.percentile(values[:50], 37))
+
+
+def test_a_world_of_some_objects_is_scored_by_their_ids():
+    """Objects spread over processes keep their ids: the evaluator finds each pose's board, frames and
+    truth by id, not by place in the list."""
+    rig = with_object_count(load_rig(preset="paper"), 3)
+    sub = dataclasses.replace(rig.world, objects=rig.world.objects[2:3])
+    world = World(sub, rig.seed, object_ids=[2])
+    world.advance(int(1.0e12))
+    crossings = world.take_crossings()
+    assert {c.object_id for c in crossings} == {2}
+    board = SimpleNamespace(tick_to_ps=lambda tick: tick * 1000)   # board ticks of 1 ns
+    evaluator = Evaluator(world, [board])
+    evaluator.add_crossings(crossings)
+    target = next(c for c in crossings if c.axis == 0 and c.time_ps > 5e11)
+    evaluator.add_frame_trace(0, [SimpleNamespace(seq=7, window_close_ps=target.time_ps + 10, queued_ps=target.time_ps + 20,
+                                                  last_byte_end_ps=target.time_ps + 40, delivered_ps=target.time_ps + 80)])
+    estimate = SimpleNamespace(time_s=target.time_ps / 1000 / 1e9, position=(0.0, 1.0, 0.0), rotation=np.eye(3),
+                               quaternion=(1.0, 0.0, 0.0, 0.0), ambiguous=False, flags=0, rms_residual=0.0)
+    output = SimpleNamespace(estimate=estimate, object_id=2, axis=0, seq=7, seen=(True, True, True),
+                             calibrated=False, station=0, stations=(0,))
+    record = evaluator.add_pose(output, target.time_ps + 100, 0.0, 1e9)
+    R_true, p_true = world.pose_at(2, round(estimate.time_s * 1e9) * 1000)   # the board's tick, back in ps
+    assert record.true_position == tuple(p_true.tolist())
+    assert record.position_error_m == pytest.approx(math.dist(p_true, (0.0, 1.0, 0.0)))
+    assert evaluator.stages["usb_bridge"].median() == pytest.approx(40e-12)   # its frame was found by id
