@@ -147,7 +147,7 @@ class _Pending:
     def __init__(self, make):
         self.make = make
         self.rows: dict | None = None
-        self.lists: dict = {}    # rows as Python lists (the times for bisection, every column for `make`)
+        self.lists: dict = {}    # the 1-D columns as Python lists (the times for bisection, the rest for `make`)
         self.start = 0          # rows before this were handed out
         self.new: list[dict] = []
 
@@ -161,7 +161,7 @@ class _Pending:
             rows = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
             order = np.lexsort((rows["sensor"], rows["object"], rows["time"]))
             self.rows, self.start, self.new = {k: v[order] for k, v in rows.items()}, 0, []
-            self.lists = {k: (list(v) if v.ndim > 1 else v.tolist()) for k, v in self.rows.items()}
+            self.lists = {k: v.tolist() for k, v in self.rows.items() if v.ndim == 1}
         if not self.rows:
             return None
         begin, end = self.start, bisect.bisect_left(self.lists["time"], t, self.start)
@@ -183,7 +183,9 @@ class _Pending:
         if span is None:
             return []
         begin, end = span
-        return self.make({k: v[begin:end] for k, v in self.lists.items()})
+        columns = {k: v[begin:end] for k, v in self.lists.items()}
+        columns.update((k, list(v[begin:end])) for k, v in self.rows.items() if v.ndim > 1)  # rows of (n, 3)
+        return self.make(columns)
 
 
 def _make_edges(rows: dict) -> list[Edge]:
