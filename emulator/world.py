@@ -13,7 +13,6 @@ station's are its own, and each goes into the first step whose end is past its o
 """
 from __future__ import annotations
 
-import bisect
 import math
 from dataclasses import dataclass
 from typing import Sequence
@@ -138,16 +137,13 @@ class _Station:
 
 class _Pending:
     """Rows produced ahead of time (numpy columns), handed out in (time, object, sensor) order, as
-    columns or as objects (`make`: per-column lists -> one object per row).
-
-    The rows are sorted once per batch of new rows (a producer's chunk), and turned into Python lists
-    then; each hand-out is a bisection and slices. The objects are made as they are handed out, so
-    they live no longer than their consumer keeps them."""
+    columns or as objects (`make`: per-column lists -> one object per row), made as they are handed
+    out so they live no longer than their consumer keeps them. The rows are sorted once per batch of
+    new rows (a producer's chunk)."""
 
     def __init__(self, make):
         self.make = make
         self.rows: dict | None = None
-        self.lists: dict = {}    # the 1-D columns as Python lists (the times for bisection, the rest for `make`)
         self.start = 0          # rows before this were handed out
         self.new: list[dict] = []
 
@@ -155,37 +151,29 @@ class _Pending:
         if len(columns["time"]):
             self.new.append(columns)
 
-    def _take(self, t: int) -> tuple[int, int] | None:
+    def pop_before(self, t: int) -> dict | None:
+        """The rows with time < t, sorted, as columns; None if there are none."""
         if self.new:
             parts = ([{k: v[self.start:] for k, v in self.rows.items()}] if self.rows else []) + self.new
             rows = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
             order = np.lexsort((rows["sensor"], rows["object"], rows["time"]))
             self.rows, self.start, self.new = {k: v[order] for k, v in rows.items()}, 0, []
-            self.lists = {k: v.tolist() for k, v in self.rows.items() if v.ndim == 1}
         if not self.rows:
             return None
-        begin, end = self.start, bisect.bisect_left(self.lists["time"], t, self.start)
-        if end == begin:
+        time = self.rows["time"]
+        if self.start >= len(time) or time[self.start] >= t:
             return None
+        end = int(time.searchsorted(t))
+        out = {k: v[self.start:end] for k, v in self.rows.items()}
         self.start = end
-        return begin, end
-
-    def pop_before(self, t: int) -> dict | None:
-        """The rows with time < t, sorted, as columns; None if there are none."""
-        span = self._take(t)
-        if span is None:
-            return None
-        return {k: v[span[0]:span[1]] for k, v in self.rows.items()}
+        return out
 
     def pop_objects_before(self, t: int) -> list:
         """The rows with time < t, sorted, as objects."""
-        span = self._take(t)
-        if span is None:
+        rows = self.pop_before(t)
+        if rows is None:
             return []
-        begin, end = span
-        columns = {k: v[begin:end] for k, v in self.lists.items()}
-        columns.update((k, list(v[begin:end])) for k, v in self.rows.items() if v.ndim > 1)  # rows of (n, 3)
-        return self.make(columns)
+        return self.make({k: (v.tolist() if v.ndim == 1 else list(v)) for k, v in rows.items()})
 
 
 def _make_edges(rows: dict) -> list[Edge]:
