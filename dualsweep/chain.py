@@ -5,6 +5,7 @@
 """
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass
 from typing import Callable, Iterator, Sequence
@@ -39,7 +40,10 @@ class Chain:
     def for_rig(cls, rig, board_config=None, *, trace: bool = False, object_ids=None) -> Chain:
         """A rig's world and one board per object (``board_config`` instead of the rig's ``[board]``;
         ``object_ids``: only those objects, default all)."""
-        world = World(rig.world, rig.seed, object_ids=object_ids)
+        config = rig.world
+        if object_ids is not None:  # those objects, keeping their ids: their light is the whole world's
+            config = dataclasses.replace(config, objects=tuple(config.objects[i] for i in object_ids))
+        world = World(config, rig.seed, object_ids=object_ids)
         return cls(world, [Board(board_config or rig.board, sensor_count=o.constellation.size, device_id=o.object_id,
                                  seed=rig.seed, nominal_rotor_hz=rig.world.rotor_rate_hz, trace=trace)
                            for o in world.objects])

@@ -116,6 +116,11 @@ class RigRun:
         """Each object's host counters (host.pipeline.PipelineStats) as of the last step."""
         return self._stats
 
+    @property
+    def devices(self) -> list[tuple[int, ...]]:
+        """Each object's host pipeline's device ids as of the last step."""
+        return self._devices
+
     def step(self, until_ps: int) -> list:
         """Advance everything to ``until_ps``; returns the scored poses (PoseRecord) produced."""
         blocks = self._workers.step(until_ps) if self._workers else [self._block.step(until_ps)]
@@ -191,7 +196,7 @@ class RigRun:
     def summary(self) -> RunSummary:
         """The figures of what has run so far."""
         wall = time.perf_counter() - self._wall0
-        return self.evaluator.summary(self.now_ps * 1e-12, wall, self._stats, self._devices, self.rig.seed)
+        return self.evaluator.summary(self.now_ps * 1e-12, wall, self.stats, self.devices, self.rig.seed)
 
     def live_stats(self) -> dict:
         """Figures for the live view's side panel."""
