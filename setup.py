@@ -11,6 +11,7 @@ from setuptools import setup
 from setuptools.command.build_ext import build_ext
 
 NATIVE = [
+    "host/native/build.py:ffibuilder",
 ]
 
 

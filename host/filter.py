@@ -30,9 +30,11 @@ from enum import IntFlag
 
 import numpy as np
 
+from host import native
 from host.ekf import EYE12, Hypothesis, log_det, process_noise
 from host.geometry import quaternion_of
 from host.measurement import ANGLE_RESOLUTION, IDEAL, IDENTITY, Calibration, StationPose, predict_angles
+from host.native import hypothesis as nh
 from host.solvers import PoseError, constellation_arrays, pose_distance, scalar, solve_pose
 
 
@@ -60,6 +62,10 @@ class TrackFlags(IntFlag):
     COASTING = 0x04       # no angle of this sweep was used: the pose is a prediction only
     AMBIGUOUS = 0x08      # several P3P hypotheses still fit; the best-scoring one is reported
     REINITIALISED = 0x10  # the track was lost (too many rejected sweeps) and restarted
+
+
+# plain ints for the per-sweep flag arithmetic: IntFlag's | is slow
+_AMBIGUOUS, _GATED, _COASTING = int(TrackFlags.AMBIGUOUS), int(TrackFlags.GATED_OUTLIER), int(TrackFlags.COASTING)
 
 
 @dataclass(frozen=True, eq=False)
@@ -161,6 +167,10 @@ class PoseTracker:
         self._sweep_nis: list[float] = []   # update_crossing: the current sweep's normalised innovations ...
         self._sweep_key = None              # ... and its (station, axis)
         self._lost = False          # update_crossing lost the track: the next start says REINITIALISED
+        self._native = None
+        lib = native.library()
+        if lib is not None and len(self.points) <= lib.lib.EKF_MAX_SENSORS:
+            self._setup_native(lib)
 
     @property
     def initialised(self) -> bool:
@@ -196,16 +206,24 @@ class PoseTracker:
         if z.shape != (n,):
             raise ValueError(f"angles must have shape ({n},) for this {n}-sensor constellation, got {z.shape}")
         t0 = float(time_s)
-        if times_s is None:
-            tl = [t0] * n
-        else:
+        if times_s is not None:
             times = np.asarray(times_s, float)
             if times.shape != (n,):
                 raise ValueError(f"times_s must have shape ({n},), got {times.shape}")
-            tl = [t if math.isfinite(t) else t0 for t in times.tolist()]
-        zl = z.tolist()
-        seen = [i for i, a in enumerate(zl) if math.isfinite(a)]
-        t_ref = max(tl[i] for i in seen) if seen else t0
+        nat = self._native
+        if nat is not None:
+            # The C reads the angles and times where they are and keeps each sensor's time in tl.
+            ffi, lib = nat.ffi, nat.lib
+            zp = ffi.from_buffer("double[]", np.ascontiguousarray(z))
+            tp = ffi.NULL if times_s is None else ffi.from_buffer("double[]", np.ascontiguousarray(times))
+            seen = lib.ekf_sweep_times(zp, tp, n, t0, self._tl, self._t_ref)
+            t_ref = self._t_ref[0]
+            tl = None
+        else:
+            tl = [t0] * n if times_s is None else [t if math.isfinite(t) else t0 for t in times.tolist()]
+            zl = z.tolist()
+            seen = [i for i, a in enumerate(zl) if math.isfinite(a)]
+            t_ref = max(tl[i] for i in seen) if seen else t0
         self._last[station, axis] = (z, tl, t_ref)
         if self.adaptive_noise:
             self._learn_noise((station, axis), z, t0)
@@ -218,24 +236,31 @@ class PoseTracker:
             return est
 
         flags = 0
-        self._last_dt = max(t_ref - self._hyps[0].t, 0.0)
         accepted_any, gated_any, rms = False, False, float("nan")
-        for h in self._hyps:
-            h.predict(t_ref, self.q_scale * self.q_acc, self.q_scale * self.q_ang)
-        # A sweep older than the state (free-running stations: another station's sweep, whose
-        # window closed later, came first) is measured where the motion model puts it back then.
-        t_state = self._hyps[0].t
-        if seen:
-            dts = [t - t_state for t in tl]
-            best = self._best_index()
-            results = [self._update_one(h, station, axis, zl, dts, seen) for h in self._hyps]
-            accepted_any, gated_any, rms = results[best]
+        if nat is not None:
+            # One call: the prediction and _update_one of every hypothesis, as below.
+            t_state, best, (accepted_any, gated_any, rms), nis = self._sweep_native(station, axis, zp, n, seen, t_ref)
             if accepted_any:
+                self._adapt(nis, None, None, None)
                 self.last_used[station] = t_ref
+        else:
+            self._last_dt = max(t_ref - self._hyps[0].t, 0.0)
+            for h in self._hyps:
+                h.predict(t_ref, self.q_scale * self.q_acc, self.q_scale * self.q_ang)
+            # A sweep older than the state (free-running stations: another station's sweep, whose
+            # window closed later, came first) is measured where the motion model puts it back then.
+            t_state = self._hyps[0].t
+            if seen:
+                best = self._best_index()
+                dts = [t - t_state for t in tl]
+                results = [self._update_one(h, station, axis, zl, dts, seen) for h in self._hyps]
+                accepted_any, gated_any, rms = results[best]
+                if accepted_any:
+                    self.last_used[station] = t_ref
         if gated_any:
-            flags |= TrackFlags.GATED_OUTLIER
+            flags |= _GATED
         if not accepted_any:
-            flags |= TrackFlags.COASTING
+            flags |= _COASTING
             if seen:
                 self._rejected += 1
                 if self._rejected >= self.max_rejected:
@@ -273,9 +298,10 @@ class PoseTracker:
         for h in self._hyps:
             h.predict(t, self.q_scale * self.q_acc, self.q_scale * self.q_ang)
         t_state = self._hyps[0].t   # later than t: a crossing older than the state (see update)
-        zl = [math.nan] * n
-        zl[sensor] = angle
-        dts = [t - t_state] * n
+        if self._native is None:
+            zl = [math.nan] * n
+            zl[sensor] = angle
+            dts = [t - t_state] * n
         best = self._best_index()
         # One angle cannot tell a reflection from the object starting to move: the second gated
         # crossing in a row opens the process noise (update's "most sensors off at once").
@@ -288,16 +314,20 @@ class PoseTracker:
             self._sweep_nis, self._sweep_key = [], (station, axis)
             for h in self._hyps:   # a new sweep: a new draw of the rotor's common angle error
                 h.b, h.Pxb, h.Pbb = 0.0, np.zeros(12), self.common_share * self.noise_var
-        results = [self._update_crossing_one(h, station, axis, zl, dts, sensor, escape) for h in self._hyps]
+        if self._native is not None:
+            results = [self._update_crossing_native(h, station, axis, angle, sensor, t - t_state, escape)
+                       for h in self._hyps]
+        else:
+            results = [self._update_crossing_one(h, station, axis, zl, dts, sensor, escape) for h in self._hyps]
         accepted, gated, rms = results[best]
         if gated:
-            flags |= TrackFlags.GATED_OUTLIER
+            flags |= _GATED
         if accepted:
             self.last_used[station] = t
             self._rejected = 0
             self._gated_crossings = 0
         else:
-            flags |= TrackFlags.COASTING
+            flags |= _COASTING
             self._gated_crossings += 1
             self._rejected += 1
             if self._rejected >= self.max_rejected * n:
@@ -394,7 +424,7 @@ class PoseTracker:
             P[6:9, 6:9] += np.eye(3) * (3.0 * gap) ** 2 + np.eye(3) * 1e-8
             P[3:6, 3:6] = np.eye(3) * 1.0 ** 2       # 1 m/s
             P[9:12, 9:12] = np.eye(3) * 3.0 ** 2     # 3 rad/s
-            self._hyps.append(Hypothesis(R_c, p_c, P, t_ref))
+            self._hyps.append(self._hypothesis(R_c, p_c, P, t_ref))
         self._reported = 0
         self._rejected = 0
         self.last_used = {station: t_ref}
@@ -505,6 +535,78 @@ class PoseTracker:
         post = innovation - float(Hr @ dx[:12]) - float(dx[12])
         return True, False, abs(post)
 
+    # -- the compiled kernels (host/native): the same updates as _update_one and _update_crossing_one --
+
+    def _setup_native(self, lib) -> None:
+        """Buffers the C reads: the sensor points, each (station, axis)'s model, scratch and outputs."""
+        ffi = lib.ffi
+        self._native = lib
+        self._points_c = np.ascontiguousarray(self.points, float)
+        self._points_p = ffi.from_buffer("double[]", self._points_c)
+        self._model_c = {(k, axis): nh.model_block(lib, (axis, self._models[k]), self._poses[k])
+                         for k in self.stations for axis in (0, 1)}
+        self._model_p = {key: ffi.from_buffer("double[]", m) for key, m in self._model_c.items()}
+        self._tl = ffi.new("double[]", len(self.points))
+        self._t_ref = ffi.new("double[1]")
+        self._tuning = ffi.new("double[]", lib.lib.EKF_TUNING_SIZE)
+        self._out = ffi.new("double[]", lib.lib.EKF_OUT_SIZE)
+        self._sweep_out = ffi.new("double[]", lib.lib.EKF_SWEEP_OUT_SIZE)
+        self._hyp_ptrs = ffi.new("double *[]", 8)
+        tu = self._tuning
+        tu[nh.TU_GATE2], tu[nh.TU_ADAPTIVE] = self.gate2, float(bool(self.adaptive_noise))
+        tu[nh.TU_Q_ACC], tu[nh.TU_Q_ANG] = self.q_acc, self.q_ang
+        tu[nh.TU_MAX_NOISE_VAR], tu[nh.TU_COMMON] = _MAX_NOISE_VAR, self.common_share
+
+    def _hypothesis(self, R, p, P, t):
+        """A new hypothesis: its state in the C's buffer when the native code runs."""
+        if self._native is not None:
+            return nh.NativeHypothesis(self._native, R, p, P, t)
+        return Hypothesis(R, p, P, t)
+
+    def _tune(self, h, escape: bool = False) -> bool:
+        """The tracker's state an update reads, into the C's tuning block; whether h is the best."""
+        tu = self._tuning
+        is_best = h is self._hyps[self._reported]
+        tu[nh.TU_NOISE_VAR], tu[nh.TU_Q_SCALE], tu[nh.TU_LAST_DT] = self.noise_var, self.q_scale, self._last_dt
+        tu[nh.TU_IS_BEST], tu[nh.TU_SCORED], tu[nh.TU_ESCAPE] = is_best, len(self._hyps) > 1, escape
+        return is_best
+
+    def _sweep_native(self, station, axis, zp, n, seen, t_ref):
+        """update's prediction and _update_one of every hypothesis in one call: (t_state, the best
+        hypothesis' index, its (accepted, gated, rms), its mean NIS)."""
+        hyps, ptrs, tu, out = self._hyps, self._hyp_ptrs, self._tuning, self._sweep_out
+        if len(hyps) > len(ptrs):
+            ptrs = self._hyp_ptrs = self._native.ffi.new("double *[]", 2 * len(hyps))
+        for k, h in enumerate(hyps):
+            ptrs[k] = h.ptr
+        tu[nh.TU_NOISE_VAR], tu[nh.TU_Q_SCALE] = self.noise_var, self.q_scale
+        code = self._native.lib.ekf_tracker_sweep(ptrs, len(hyps), self._points_p, self._model_p[station, axis],
+                                                  axis, zp, self._tl, n, seen, t_ref, tu, out)
+        self.q_scale, self.noise_var, self._last_dt = out[nh.SW_Q_SCALE], out[nh.SW_NOISE_VAR], out[nh.SW_LAST_DT]
+        if code:
+            nh.raise_for(code)
+        best = int(out[nh.SW_BEST])
+        if seen:
+            self._reported = best   # as _best_index, which update calls only with angles to use
+        accepted = bool(out[nh.SW_ACCEPTED])
+        return (out[nh.SW_T_STATE], best, (accepted, bool(out[nh.SW_GATED]), out[nh.SW_RMS] if accepted else math.nan),
+                out[nh.SW_NIS])
+
+    def _update_crossing_native(self, h, station, axis, angle, sensor, dt, escape):
+        is_best = self._tune(h, escape)
+        out = self._out
+        code = self._native.lib.ekf_update_crossing(h.ptr, self._points_p, self._model_p[station, axis], axis,
+                                                    angle, sensor, dt, self._tuning, out)
+        self.q_scale, self.noise_var = out[nh.OUT_Q_SCALE], out[nh.OUT_NOISE_VAR]
+        if code:
+            nh.raise_for(code)
+        h.age += 1
+        if not out[nh.OUT_ACCEPTED]:
+            return False, True, math.nan
+        if is_best:
+            self._sweep_nis.append(out[nh.OUT_D2])
+        return True, False, out[nh.OUT_RMS]
+
     def _gate(self, nu, HP, H):
         """Normalised squared innovations ν²/S_ii (list) and which pass the gate (list of bools)."""
         var, gate2 = self.noise_var, self.gate2
@@ -546,7 +648,7 @@ class PoseTracker:
             if len(self._hyps) >= _MAX_HYPOTHESES:
                 return
             R_c, p_c = (c.rotation, c.position) if pose.is_identity else pose.pose_to_room(c.rotation, c.position)
-            twin = Hypothesis(R_c, p_c, h.P.copy(), h.t)
+            twin = self._hypothesis(R_c, p_c, h.P.copy(), h.t)
             twin.v, twin.w, twin.score, twin.age = h.v, h.w, h.score, h.age
             if not any(_close(twin, k, _SPAWN_D2) for k in self._hyps):
                 self._hyps.append(twin)
@@ -584,7 +686,17 @@ class PoseTracker:
         h = self._hyps[self._best_index()]
         ambiguous = len(self._hyps) > 1
         if ambiguous:
-            flags |= TrackFlags.AMBIGUOUS
+            flags = int(flags) | _AMBIGUOUS
+        if self._native is not None:
+            # One buffer the C fills from the state: the same numbers, each field a view of it.
+            o = np.empty(self._native.lib.EKF_POSE_OUT_SIZE)
+            code = self._native.lib.ekf_pose_out(h.ptr, self._native.ffi.from_buffer("double[]", o))
+            if code:
+                nh.raise_for(code)
+            self._last_pose = (o[nh.PO_LAST_R:nh.PO_LAST_R + 9].reshape(3, 3), o[nh.PO_LAST_POS:nh.PO_LAST_R])
+            return PoseEstimate(t, o[nh.PO_POS:nh.PO_R], o[nh.PO_R:nh.PO_Q].reshape(3, 3), o[nh.PO_Q:nh.PO_VEL],
+                                o[nh.PO_VEL:nh.PO_OMEGA], o[nh.PO_OMEGA:nh.PO_COV],
+                                o[nh.PO_COV:nh.PO_LAST_POS].reshape(6, 6), rms, ambiguous, int(flags))
         R, p = np.array(h.R).reshape(3, 3), np.array(h.p)
         self._last_pose = (R, p)
         return PoseEstimate(t, p.copy(), R.copy(), quaternion_of(h.R), np.array(h.v),

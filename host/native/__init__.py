@@ -1,0 +1,29 @@
+"""The host's compiled parts: the tracker's EKF algebra in C (host/native/ekf.c through cffi).
+
+Optional: ``library()`` is None when the extension was not built (no compiler at install) or the
+environment sets DUALSWEEP_PURE_PYTHON=1; host/ekf.py and host/filter.py's numpy code then run,
+and they are the reference the C is tested against (tests/host/test_native_ekf*.py).
+"""
+from __future__ import annotations
+
+import os
+
+try:
+    from host.native import _ekf
+except ImportError:     # not built: the pure-Python code runs
+    _ekf = None
+
+PURE_PYTHON_VARIABLE = "DUALSWEEP_PURE_PYTHON"
+
+
+def pure_python_requested() -> bool:
+    """True when the environment asks for the pure-Python code (DUALSWEEP_PURE_PYTHON set, not 0)."""
+    return os.environ.get(PURE_PYTHON_VARIABLE, "") not in ("", "0")
+
+
+def library():
+    """The compiled EKF module (its ``ffi`` and ``lib``), or None: not built, or pure Python asked for.
+    Read when a tracker is made, so one process can run both (the tests compare them)."""
+    if _ekf is None or pure_python_requested():
+        return None
+    return _ekf

@@ -1,0 +1,52 @@
+"""cffi builder (API mode, out of line) of host.native._ekf, the tracker's EKF algebra in C.
+
+setup.py lists it as "host/native/build.py:ffibuilder"; in a work tree build it in place with
+``python host/native/build.py``. -O2 -ffp-contract=off and no
+-ffast-math: the C must round every operation as written (no fused multiply-add), so a given
+input gives the same bits on every build and run.
+"""
+from pathlib import Path
+
+from cffi import FFI
+
+_HERE = Path(__file__).resolve().parent
+_ROOT = _HERE.parents[1]
+
+ffibuilder = FFI()
+ffibuilder.cdef("""
+#define EKF_STATE_SIZE ...
+#define EKF_MODEL_SIZE ...
+#define EKF_TUNING_SIZE ...
+#define EKF_OUT_SIZE ...
+#define EKF_MAX_SENSORS ...
+#define EKF_POSE_OUT_SIZE ...
+#define EKF_SWEEP_OUT_SIZE ...
+int ekf_tracker_sweep(double *const *hyps, int nh, const double *points, const double *model, int axis,
+                      const double *z, const double *tl, int n, int n_seen, double t_ref, double *tuning,
+                      double *out);
+int ekf_pose_out(const double *s, double *out);
+int ekf_predict(double *s, double t, double q_acc, double q_ang);
+void ekf_add_process_noise(double *s, double dt, double q_acc, double q_ang);
+int ekf_sweep_times(const double *z, const double *times, int n, double t0, double *tl, double *t_ref);
+int ekf_update_sweep(double *s, const double *points, const double *model, int axis, const double *z,
+                     const double *tl, int n, double t_state, const double *tuning, double *out);
+int ekf_update_crossing(double *s, const double *points, const double *model, int axis, double angle,
+                        int sensor, double dt, const double *tuning, double *out);
+""")
+ffibuilder.set_source(
+    "host.native._ekf", '#include "ekf.h"',
+    sources=[str((_HERE / "ekf.c").relative_to(_ROOT))],
+    include_dirs=[str(_HERE.relative_to(_ROOT))],
+    extra_compile_args=["-O2", "-ffp-contract=off", "-fno-fast-math", "-std=c99"],
+    libraries=["m"],
+)
+
+if __name__ == "__main__":
+    # In place, for a work tree (`pip install` builds it through setup.py instead): cffi names the
+    # sources from the project root, so it builds there; the generated C and objects are removed after.
+    import os
+
+    os.chdir(_ROOT)
+    ffibuilder.compile(tmpdir=str(_ROOT), verbose=False)
+    for leftover in ("_ekf.c", "_ekf.o", "ekf.o"):
+        (_HERE / leftover).unlink(missing_ok=True)
