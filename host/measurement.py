@@ -212,22 +212,45 @@ def _check_axis(axis: int) -> int:
 _SEEN, _NO_FALL = int(PulseFlags.SEEN), int(PulseFlags.NO_FALL)  # plain ints: IntFlag's & is slow
 
 
-def sweep_ticks(sweep: Sweep, *, timing: str = "centre") -> np.ndarray:
-    """Each sensor's crossing time in ticks after the sync (N,), float, NaN where not usable."""
-    if timing not in TIMINGS:
-        raise ValueError(f"timing is {timing!r}; allowed: {', '.join(TIMINGS)}")
-    out = np.full(len(sweep.pulses), np.nan)
-    for i, pulse in enumerate(sweep.pulses):
-        if not pulse.flags & _SEEN:
-            continue
-        if timing == "rising":
-            out[i] = pulse.rise
-        elif not pulse.flags & _NO_FALL:
+def _ticks(pulses, timing: str) -> list:
+    """sweep_ticks' numbers as a list of floats (NaN where not usable)."""
+    rising = timing == "rising"
+    out = []
+    for pulse in pulses:
+        flags = int(pulse.flags)     # a plain int: IntFlag's & is slow
+        if not flags & _SEEN:
+            out.append(math.nan)
+        elif rising:
+            out.append(float(pulse.rise))
+        elif not flags & _NO_FALL:
             # The rising edge moves with pulse amplitude (range, incidence), the centre does not.
             # Without a falling edge there is no centre; a rising edge would be biased by half a
             # pulse width (about 1 mrad at 1 m), far beyond the noise, so the sensor is dropped.
-            out[i] = 0.5 * (pulse.rise + pulse.fall)
+            out.append(0.5 * (pulse.rise + pulse.fall))
+        else:
+            out.append(math.nan)
     return out
+
+
+def _check_timing(timing: str) -> None:
+    if timing not in TIMINGS:
+        raise ValueError(f"timing is {timing!r}; allowed: {', '.join(TIMINGS)}")
+
+
+def _check_period(sweep: Sweep) -> None:
+    if sweep.period_ticks <= 0:
+        raise ValueError(f"Sweep {sweep.sweep_index}: period_ticks is {sweep.period_ticks}; must be > 0")
+
+
+def _check_tick_hz(tick_hz: float) -> None:
+    if not tick_hz > 0:
+        raise ValueError(f"tick_hz is {tick_hz!r}; must be > 0")
+
+
+def sweep_ticks(sweep: Sweep, *, timing: str = "centre") -> np.ndarray:
+    """Each sensor's crossing time in ticks after the sync (N,), float, NaN where not usable."""
+    _check_timing(timing)
+    return np.array(_ticks(sweep.pulses, timing), dtype=float)
 
 
 def sweep_angles(sweep: Sweep, *, timing: str = "centre") -> np.ndarray:
@@ -235,16 +258,26 @@ def sweep_angles(sweep: Sweep, *, timing: str = "centre") -> np.ndarray:
 
     These are the board's raw angles: Calibration.phase is applied by the plane model, not here.
     """
-    if sweep.period_ticks <= 0:
-        raise ValueError(f"Sweep {sweep.sweep_index}: period_ticks is {sweep.period_ticks}; must be > 0")
+    _check_period(sweep)
     return sweep_ticks(sweep, timing=timing) * (2.0 * math.pi / sweep.period_ticks)
 
 
 def sweep_times(sweep: Sweep, tick_hz: float, *, timing: str = "centre") -> np.ndarray:
     """When each sensor was crossed (N,), seconds on the board's clock: (sync_tick + ticks) / tick_hz."""
-    if not tick_hz > 0:
-        raise ValueError(f"tick_hz is {tick_hz!r}; must be > 0")
+    _check_tick_hz(tick_hz)
     return (sweep.sync_tick + sweep_ticks(sweep, timing=timing)) / tick_hz
+
+
+def sweep_angles_times(sweep: Sweep, tick_hz: float, *, timing: str = "centre") -> tuple[np.ndarray, np.ndarray]:
+    """(sweep_angles, sweep_times) of one sweep from one pass over its pulses: the same numbers, the
+    same errors (the pipeline's per-sweep call)."""
+    _check_period(sweep)
+    _check_timing(timing)
+    _check_tick_hz(tick_hz)
+    ticks = _ticks(sweep.pulses, timing)
+    # Python floats round as numpy's elementwise float64 operations do: the same numbers.
+    scale, sync = 2.0 * math.pi / sweep.period_ticks, sweep.sync_tick
+    return np.array([t * scale for t in ticks]), np.array([(sync + t) / tick_hz for t in ticks])
 
 
 def plane(axis: int, angle: float, calibration: Calibration = IDEAL) -> tuple[np.ndarray, float]:

@@ -39,7 +39,7 @@ from protocol.session import HostSession
 
 from .config import HostConfig
 from .filter import PoseEstimate, PoseTracker, TrackFlags
-from .measurement import IDEAL, IDENTITY, Calibration, StationPose, angle_resolution, sweep_angles, sweep_times
+from .measurement import IDEAL, IDENTITY, Calibration, StationPose, angle_resolution, sweep_angles_times
 from .solvers import StationAngles, solve_pose, solve_pose_stations
 
 # A measured rotor period this far (relative) from the tracker's is another rotor speed: the tracker
@@ -224,6 +224,7 @@ class HostPipeline:
         self._reported: set[tuple] = set()
         self._recent_poses: collections.deque[float] = collections.deque()
         self._now = 0.0
+        self._first_arrival_s = math.inf
         self.stations: dict[int, StationPose] = self.config.station_poses()
         self._one_station = list(self.stations) == [0] and self.stations[0].is_identity
 
@@ -322,6 +323,7 @@ class HostPipeline:
         dev = self.devices.get(device)
         if dev is None:
             dev = self.devices[device] = _Device(device, self._constellation_for(device), self._now)
+            self._first_arrival_s = min(self._first_arrival_s, self._now)   # of all devices: the pose rate's span
             for station in self.stations:
                 configured = self.config.station_calibration(station)
                 if configured is not None:
@@ -537,9 +539,10 @@ class HostPipeline:
         sweeps out of turn, which the board cannot tell from the station's own (a free-running station)."""
         counts = dev.slots.setdefault(station, [0, 0])
         for f in flags:
-            if f & PulseFlags.SEEN:
+            f = int(f)     # a plain int: IntFlag's & is slow
+            if f & _SEEN:
                 counts[0] += 1
-                counts[1] += bool(f & PulseFlags.MULTIPLE)
+                counts[1] += bool(f & _MULTIPLE)
         if counts[0] < FOREIGN_CHECK_PULSES:
             return
         share, counts[:] = counts[1] / counts[0], [0, 0]
@@ -608,12 +611,11 @@ class HostPipeline:
     def _use_sweep(self, dev: _Device, sweep: Sweep, arrival_s: float, out: list[PoseOutput]) -> None:
         """One sweep to the tracker (its window's checks passed), and its pose to ``out``."""
         station = sweep.base_station
-        self._ensure_tracker(dev, station, sweep.period_ticks)
+        if dev.tracker is None or station not in dev.periods:
+            self._ensure_tracker(dev, station, sweep.period_ticks)
         tick_hz = dev.tick_hz
         try:
-            timing = self.config.timing
-            angles = sweep_angles(sweep, timing=timing)
-            times = sweep_times(sweep, tick_hz, timing=timing)
+            angles, times = sweep_angles_times(sweep, tick_hz, timing=self.config.timing)
             if self._one_station:
                 estimate = dev.tracker.update(sweep.axis, angles, sweep.sync_tick / tick_hz, times_s=times)
             else:
@@ -626,7 +628,7 @@ class HostPipeline:
         if estimate is not None:
             used = self._stations_used(dev, estimate, tick_hz)
             out.append(PoseOutput(dev.id, estimate.time_s, arrival_s, sweep.seq, sweep.sweep_index,
-                                  sweep.axis, estimate, tuple(p.seen for p in sweep.pulses),
+                                  sweep.axis, estimate, tuple([p.seen for p in sweep.pulses]),
                                   all(k in dev.calibrations for k in used), station, used))
             self.stats.poses += 1
             self.stats.last_residual = float(estimate.rms_residual)
@@ -721,11 +723,12 @@ class HostPipeline:
 
     def _update_rate(self, out: list[PoseOutput]) -> None:
         recent = self._recent_poses
-        recent.extend(o.arrival_s for o in out)
+        if out:
+            recent.extend([o.arrival_s for o in out])
         while recent and recent[0] < self._now - POSE_RATE_WINDOW_S:
             recent.popleft()
         if self.stats.poses:
-            span = min(POSE_RATE_WINDOW_S, self._now - min(d.first_arrival_s for d in self.devices.values()))
+            span = min(POSE_RATE_WINDOW_S, self._now - self._first_arrival_s)
             self.stats.pose_rate_hz = len(recent) / span if span > 0 else 0.0
 
 
