@@ -211,6 +211,8 @@ class PoseTracker:
             if times.shape != (n,):
                 raise ValueError(f"times_s must have shape ({n},), got {times.shape}")
         nat = self._native
+        if nat is not None and self._hyps and not self.adaptive_noise:
+            return self._update_native(axis, z, None if times_s is None else times, t0, station, n)
         if nat is not None:
             # The C reads the angles and times where they are and keeps each sensor's time in tl.
             ffi, lib = nat.ffi, nat.lib
@@ -235,7 +237,6 @@ class PoseTracker:
                 est = _replace_flags(est, est.flags | TrackFlags.REINITIALISED)
             return est
 
-        flags = 0
         accepted_any, gated_any, rms = False, False, float("nan")
         if nat is not None:
             # One call: the prediction and _update_one of every hypothesis, as below.
@@ -257,6 +258,45 @@ class PoseTracker:
                 accepted_any, gated_any, rms = results[best]
                 if accepted_any:
                     self.last_used[station] = t_ref
+        return self._finish_sweep(station, axis, seen, t_ref, t_state, accepted_any, gated_any, rms)
+
+    def _update_native(self, axis, z, times, t0, station, n):
+        """update with a track and fixed noise, in one call to the C: the sweep's times, the prediction,
+        _update_one of every hypothesis and the pose of the best."""
+        ffi, lib = self._native.ffi, self._native.lib
+        hyps, ptrs, tu, out = self._hyps, self._hyp_ptrs, self._tuning, self._sweep_out
+        if len(hyps) > len(ptrs):
+            ptrs = self._hyp_ptrs = ffi.new("double *[]", 2 * len(hyps))
+        for k, h in enumerate(hyps):
+            ptrs[k] = h.ptr
+        tu[nh.TU_NOISE_VAR], tu[nh.TU_Q_SCALE] = self.noise_var, self.q_scale
+        pose = np.empty(lib.EKF_POSE_OUT_SIZE)
+        code = lib.ekf_tracker_update(ptrs, len(hyps), self._points_p, self._model_p[station, axis], axis,
+                                      ffi.from_buffer("double[]", np.ascontiguousarray(z)),
+                                      ffi.NULL if times is None else ffi.from_buffer("double[]", np.ascontiguousarray(times)),
+                                      n, t0, tu, out, ffi.from_buffer("double[]", pose))
+        self.q_scale, self.noise_var, self._last_dt = out[nh.SW_Q_SCALE], out[nh.SW_NOISE_VAR], out[nh.SW_LAST_DT]
+        if code:
+            nh.raise_for(code)
+        seen, t_ref = int(out[nh.SW_N_SEEN]), out[nh.SW_T_REF]
+        self._last[station, axis] = (z, None, t_ref)
+        accepted = False
+        if seen:
+            self._reported = int(out[nh.SW_BEST])   # as _best_index, which update calls only with angles
+            accepted = bool(out[nh.SW_ACCEPTED])
+            if accepted:
+                self._adapt(out[nh.SW_NIS], None, None, None)
+                self.last_used[station] = t_ref
+        single = len(hyps) == 1 and out[nh.SW_POSE_OK]
+        return self._finish_sweep(station, axis, seen, t_ref, out[nh.SW_T_STATE], accepted,
+                                  bool(out[nh.SW_GATED]), out[nh.SW_RMS] if accepted else math.nan,
+                                  pose if single else None)
+
+    def _finish_sweep(self, station, axis, seen, t_ref, t_state, accepted_any, gated_any, rms, pose=None):
+        """update's policy after the hypotheses' updates: flags, loss and restart, pruning, twins, the
+        estimate. ``pose``: the C's pose out of the one hypothesis, if it had just one."""
+        flags = 0
+        hyps = self._hyps
         if gated_any:
             flags |= _GATED
         if not accepted_any:
@@ -276,6 +316,9 @@ class PoseTracker:
         self._prune()
         if axis == 1 and len(self.points) == 3 and len(self._hyps) < _MAX_HYPOTHESES:
             self._spawn_twins(station, t_ref)
+        if pose is not None and len(self._hyps) == 1 and self._hyps[0] is hyps[0]:
+            self._reported = 0
+            return self._pose_estimate(pose, max(t_ref, t_state), rms, flags)
         return self._estimate(max(t_ref, t_state), rms, flags)
 
     def update_crossing(self, station: int, axis: int, sensor: int, angle: float,
@@ -313,7 +356,10 @@ class PoseTracker:
                 self._adapt(sum(self._sweep_nis) / len(self._sweep_nis), None, None, None)
             self._sweep_nis, self._sweep_key = [], (station, axis)
             for h in self._hyps:   # a new sweep: a new draw of the rotor's common angle error
-                h.b, h.Pxb, h.Pbb = 0.0, np.zeros(12), self.common_share * self.noise_var
+                if self._native is not None:
+                    h.new_sweep(self.common_share * self.noise_var)
+                else:
+                    h.b, h.Pxb, h.Pbb = 0.0, np.zeros(12), self.common_share * self.noise_var
         if self._native is not None:
             results = [self._update_crossing_native(h, station, axis, angle, sensor, t - t_state, escape)
                        for h in self._hyps]
@@ -684,23 +730,29 @@ class PoseTracker:
 
     def _estimate(self, t, rms, flags) -> PoseEstimate:
         h = self._hyps[self._best_index()]
-        ambiguous = len(self._hyps) > 1
-        if ambiguous:
-            flags = int(flags) | _AMBIGUOUS
         if self._native is not None:
-            # One buffer the C fills from the state: the same numbers, each field a view of it.
             o = np.empty(self._native.lib.EKF_POSE_OUT_SIZE)
             code = self._native.lib.ekf_pose_out(h.ptr, self._native.ffi.from_buffer("double[]", o))
             if code:
                 nh.raise_for(code)
-            self._last_pose = (o[nh.PO_LAST_R:nh.PO_LAST_R + 9].reshape(3, 3), o[nh.PO_LAST_POS:nh.PO_LAST_R])
-            return PoseEstimate(t, o[nh.PO_POS:nh.PO_R], o[nh.PO_R:nh.PO_Q].reshape(3, 3), o[nh.PO_Q:nh.PO_VEL],
-                                o[nh.PO_VEL:nh.PO_OMEGA], o[nh.PO_OMEGA:nh.PO_COV],
-                                o[nh.PO_COV:nh.PO_LAST_POS].reshape(6, 6), rms, ambiguous, int(flags))
+            return self._pose_estimate(o, t, rms, flags)
+        ambiguous = len(self._hyps) > 1
+        if ambiguous:
+            flags = int(flags) | _AMBIGUOUS
         R, p = np.array(h.R).reshape(3, 3), np.array(h.p)
         self._last_pose = (R, p)
         return PoseEstimate(t, p.copy(), R.copy(), quaternion_of(h.R), np.array(h.v),
                             np.array(h.w), h.pose_covariance(), rms, ambiguous, int(flags))
+
+    def _pose_estimate(self, o, t, rms, flags) -> PoseEstimate:
+        """_estimate out of the buffer ekf_pose_out filled, each field a view of it (the same numbers)."""
+        ambiguous = len(self._hyps) > 1
+        if ambiguous:
+            flags = int(flags) | _AMBIGUOUS
+        self._last_pose = (o[nh.PO_LAST_R:nh.PO_LAST_R + 9].reshape(3, 3), o[nh.PO_LAST_POS:nh.PO_LAST_R])
+        return PoseEstimate(t, o[nh.PO_POS:nh.PO_R], o[nh.PO_R:nh.PO_Q].reshape(3, 3), o[nh.PO_Q:nh.PO_VEL],
+                            o[nh.PO_VEL:nh.PO_OMEGA], o[nh.PO_OMEGA:nh.PO_COV],
+                            o[nh.PO_COV:nh.PO_LAST_POS].reshape(6, 6), rms, ambiguous, int(flags))
 
 
 def _close(a: Hypothesis, b: Hypothesis, limit: float | None = None) -> bool:

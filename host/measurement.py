@@ -271,9 +271,10 @@ def sweep_times(sweep: Sweep, tick_hz: float, *, timing: str = "centre") -> np.n
 def sweep_angles_times(sweep: Sweep, tick_hz: float, *, timing: str = "centre") -> tuple[np.ndarray, np.ndarray]:
     """(sweep_angles, sweep_times) of one sweep from one pass over its pulses: the same numbers, the
     same errors (the pipeline's per-sweep call)."""
-    _check_period(sweep)
-    _check_timing(timing)
-    _check_tick_hz(tick_hz)
+    if sweep.period_ticks <= 0 or timing not in TIMINGS or not tick_hz > 0:
+        _check_period(sweep)    # each raises its own error, in sweep_angles' and sweep_times' order
+        _check_timing(timing)
+        _check_tick_hz(tick_hz)
     ticks = _ticks(sweep.pulses, timing)
     # Python floats round as numpy's elementwise float64 operations do: the same numbers.
     scale, sync = 2.0 * math.pi / sweep.period_ticks, sweep.sync_tick

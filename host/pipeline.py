@@ -379,10 +379,12 @@ class HostPipeline:
                 self.stats.crossings += 1
             if dev.info is None:  # keep asking, also once the default clock is assumed: the real one matters
                 self._outgoing += self.session.request_info(dev.id, self._now)
-            if dev.ready:
-                self._timed(dev, msg, self._now, out)
-            else:
+            if not dev.ready:
                 self._hold(dev, msg)
+            elif type(msg) is Sweep:    # the per-sweep path, without _timed's dispatch
+                self._sweep(dev, msg, self._now, out)
+            else:
+                self._timed(dev, msg, self._now, out)
         elif isinstance(msg, DeviceInfo):
             self._device_info(dev, msg, out)
         elif isinstance(msg, Status):
@@ -585,7 +587,8 @@ class HostPipeline:
         if dev.tracker is not None and period and abs(period_ticks - period) > PERIOD_CHANGE * period:
             self._restart(dev, f"its rotor period changed from {period} to {period_ticks} ticks "
                                f"(the angle noise in radians follows it)")
-        self._ensure_tracker(dev, station, period_ticks)
+        if dev.tracker is None or station not in dev.periods:
+            self._ensure_tracker(dev, station, period_ticks)
         return True
 
     def _ensure_tracker(self, dev: _Device, station: int, period_ticks: int) -> None:
@@ -626,10 +629,14 @@ class HostPipeline:
             return
         self.stats.sweeps_used += 1
         if estimate is not None:
-            used = self._stations_used(dev, estimate, tick_hz)
+            if self._one_station:
+                used, calibrated = (0,), 0 in dev.calibrations    # _stations_used's, without the call
+            else:
+                used = self._stations_used(dev, estimate, tick_hz)
+                calibrated = all(k in dev.calibrations for k in used)
             out.append(PoseOutput(dev.id, estimate.time_s, arrival_s, sweep.seq, sweep.sweep_index,
                                   sweep.axis, estimate, tuple([p.seen for p in sweep.pulses]),
-                                  all(k in dev.calibrations for k in used), station, used))
+                                  calibrated, station, used))
             self.stats.poses += 1
             self.stats.last_residual = float(estimate.rms_residual)
 

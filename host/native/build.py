@@ -24,9 +24,11 @@ ffibuilder.cdef("""
 int ekf_tracker_sweep(double *const *hyps, int nh, const double *points, const double *model, int axis,
                       const double *z, const double *tl, int n, int n_seen, double t_ref, double *tuning,
                       double *out);
+int ekf_tracker_update(double *const *hyps, int nh, const double *points, const double *model, int axis,
+                       const double *z, const double *times, int n, double t0, double *tuning, double *out,
+                       double *pose);
 int ekf_pose_out(const double *s, double *out);
 int ekf_predict(double *s, double t, double q_acc, double q_ang);
-void ekf_add_process_noise(double *s, double dt, double q_acc, double q_ang);
 int ekf_sweep_times(const double *z, const double *times, int n, double t0, double *tl, double *t_ref);
 int ekf_update_sweep(double *s, const double *points, const double *model, int axis, const double *z,
                      const double *tl, int n, double t_state, const double *tuning, double *out);

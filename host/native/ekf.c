@@ -207,11 +207,6 @@ static void add_process_noise(double *s, double dt, double q_acc, double q_ang)
     }
 }
 
-void ekf_add_process_noise(double *s, double dt, double q_acc, double q_ang)
-{
-    add_process_noise(s, dt, q_acc, q_ang);
-}
-
 static int is_value_row(int i)
 {
     return i < 3 || (i >= 6 && i < 9);
@@ -738,5 +733,27 @@ int ekf_tracker_sweep(double *const *hyps, int nh, const double *points, const d
             out[EKF_SW_NIS] = res[EKF_OUT_NIS];
         }
     }
+    return EKF_OK;
+}
+
+int ekf_tracker_update(double *const *hyps, int nh, const double *points, const double *model, int axis,
+                       const double *z, const double *times, int n, double t0, double *tuning, double *out,
+                       double *pose)
+{
+    double tl[EKF_MAX_SENSORS], t_ref;
+    if (n > EKF_MAX_SENSORS || n < 0)
+        return EKF_TOO_MANY;
+    int n_seen = ekf_sweep_times(z, times, n, t0, tl, &t_ref);
+    out[EKF_SW_N_SEEN] = n_seen;
+    out[EKF_SW_T_REF] = t_ref;
+    int err = ekf_tracker_sweep(hyps, nh, points, model, axis, z, tl, n, n_seen, t_ref, tuning, out);
+    if (err)
+        return err;
+    int best = 0;
+    for (int k = 1; k < nh; k++)        /* the pose to report: the first lowest score, as min() */
+        if (hyps[k][EKF_SCORE] < hyps[best][EKF_SCORE])
+            best = k;
+    /* a rotation with no quaternion (a diverged state) is the Python's to report */
+    out[EKF_SW_POSE_OK] = ekf_pose_out(hyps[best], pose) == EKF_OK;
     return EKF_OK;
 }

@@ -73,7 +73,10 @@
 #define EKF_SW_Q_SCALE 6       /* the tracker's process-noise scale after the sweep */
 #define EKF_SW_NOISE_VAR 7     /* ... its angle noise variance */
 #define EKF_SW_LAST_DT 8       /* the prediction's step, s */
-#define EKF_SWEEP_OUT_SIZE 9
+#define EKF_SW_N_SEEN 9        /* ekf_tracker_update: the sweep's seen sensors */
+#define EKF_SW_T_REF 10        /* ... and its reference time (its last crossing), s */
+#define EKF_SW_POSE_OK 11      /* ... 1: the pose of the best hypothesis is written */
+#define EKF_SWEEP_OUT_SIZE 12
 
 #define EKF_MAX_SENSORS 64
 
@@ -87,9 +90,11 @@
 int ekf_tracker_sweep(double *const *hyps, int nh, const double *points, const double *model, int axis,
                       const double *z, const double *tl, int n, int n_seen, double t_ref, double *tuning,
                       double *out);
+int ekf_tracker_update(double *const *hyps, int nh, const double *points, const double *model, int axis,
+                       const double *z, const double *times, int n, double t0, double *tuning, double *out,
+                       double *pose);
 int ekf_pose_out(const double *s, double *out);
 int ekf_predict(double *s, double t, double q_acc, double q_ang);
-void ekf_add_process_noise(double *s, double dt, double q_acc, double q_ang);
 int ekf_sweep_times(const double *z, const double *times, int n, double t0, double *tl, double *t_ref);
 int ekf_update_sweep(double *s, const double *points, const double *model, int axis, const double *z,
                      const double *tl, int n, double t_state, const double *tuning, double *out);

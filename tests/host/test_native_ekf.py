@@ -233,8 +233,9 @@ def test_per_crossing_tracks_agree(monkeypatch, case, adaptive):
         assert np.linalg.norm(b[-1][0].position - trajectory(sweep_list[-1][1])[1]) < 0.05   # on the truth
 
 
-def test_same_seed_same_bytes():
+def test_same_seed_same_bytes(monkeypatch):
     """Deterministic: the C gives the same bits on the same input, run after run."""
+    monkeypatch.delenv(native.PURE_PYTHON_VARIABLE, raising=False)
     sweep_list = _noisy(sweeps(_circle(), TRIANGLE.positions, 10.0), np.random.default_rng(1))
     runs = []
     for _ in range(2):
@@ -270,7 +271,7 @@ def test_degenerate_geometry_raises_as_the_reference(monkeypatch):
 
 
 def test_native_hypothesis_reads_and_writes_as_the_python_one():
-    lib = native.library()
+    lib = native._ekf     # the module itself: this test is about it, whatever the environment asks
     R = rot([0.1, -0.2, 0.3])
     P = np.diag(np.arange(1.0, 13.0)) * 1e-4
     h = nh.NativeHypothesis(lib, R, [1.0, 2.0, 3.0], P, 0.5)
