@@ -759,6 +759,9 @@ def _close(a: Hypothesis, b: Hypothesis, limit: float | None = None) -> bool:
     """The two hypotheses are one: their whole states (pose and its rates) differ by a squared
     Mahalanobis distance, over both covariances, below ``limit`` (_MERGE_D2). The rates matter: where two P3P branches cross, the poses meet but the
     motions differ, and each hypothesis goes on along its own branch."""
+    if isinstance(a, nh.NativeHypothesis):
+        # the same test in C, on the two state buffers
+        return bool(a._lib.ekf_close(a.ptr, b.ptr, _MERGE_D2 if limit is None else limit))
     Rb = b.R
     d = np.array([a.p[0] - b.p[0], a.p[1] - b.p[1], a.p[2] - b.p[2],
                   a.v[0] - b.v[0], a.v[1] - b.v[1], a.v[2] - b.v[2]]

@@ -757,3 +757,66 @@ int ekf_tracker_update(double *const *hyps, int nh, const double *points, const 
     out[EKF_SW_POSE_OK] = ekf_pose_out(hyps[best], pose) == EKF_OK;
     return EKF_OK;
 }
+
+/* scalar.rotation_vector: axis times angle (|v| <= pi) of a row-major rotation. */
+static void rotation_vector(const double *R, double v[3])
+{
+    const double pi = 3.141592653589793;
+    double wx = R[7] - R[5], wy = R[2] - R[6], wz = R[3] - R[1];
+    double s = 0.5 * sqrt(wx * wx + wy * wy + wz * wz);
+    double c = 0.5 * (R[0] + R[4] + R[8] - 1.0);
+    double angle = atan2(s, c);
+    if (s < 1e-8 && c > 0) {
+        double f = 0.5 * (1.0 + angle * angle / 6.0);
+        v[0] = wx * f, v[1] = wy * f, v[2] = wz * f;
+        return;
+    }
+    if (angle > pi - 1e-6) {
+        double diag[3] = {R[0], R[4], R[8]};
+        int k = 0;                       /* max(range(3), key=diag): the first largest */
+        if (diag[1] > diag[k])
+            k = 1;
+        if (diag[2] > diag[k])
+            k = 2;
+        double col[3] = {R[k], R[3 + k], R[6 + k]};
+        col[k] += 1.0;
+        double n = sqrt(2.0 * (1.0 + diag[k]));
+        v[0] = col[0] / n * angle, v[1] = col[1] / n * angle, v[2] = col[2] / n * angle;
+        return;
+    }
+    double f = angle / (2.0 * s);
+    v[0] = wx * f, v[1] = wy * f, v[2] = wz * f;
+}
+
+int ekf_close(const double *a, const double *b, double limit)
+{
+    double d[12], Rbt[9], M[9], C[144], x[12], ignored;
+    for (int i = 0; i < 3; i++) {
+        d[i] = a[EKF_POS + i] - b[EKF_POS + i];
+        d[3 + i] = a[EKF_VEL + i] - b[EKF_VEL + i];
+        d[9 + i] = a[EKF_OMEGA + i] - b[EKF_OMEGA + i];
+    }
+    const double *Rb = b + EKF_R;
+    for (int i = 0; i < 3; i++)
+        for (int j = 0; j < 3; j++)
+            Rbt[3 * i + j] = Rb[3 * j + i];
+    matmul3(a + EKF_R, Rbt, M);
+    rotation_vector(M, d + 6);
+    double dd = 0.0, trace = 0.0;
+    for (int i = 0; i < 12; i++) {
+        dd += d[i] * d[i];
+        trace += a[EKF_P + 13 * i] + b[EKF_P + 13 * i];
+    }
+    /* dᵀ C⁻¹ d >= |d|² / λmax(C) >= |d|² / trace(C): most pairs are ruled out without a solve */
+    if (dd > limit * trace)
+        return 0;
+    for (int i = 0; i < 144; i++)
+        C[i] = a[EKF_P + i] + b[EKF_P + i];
+    memcpy(x, d, sizeof d);
+    if (solve(C, 12, x, 1, &ignored))
+        return 0;                        /* singular: not one (as the LinAlgError the Python catches) */
+    double q = 0.0;
+    for (int i = 0; i < 12; i++)
+        q += d[i] * x[i];
+    return q < limit;
+}
