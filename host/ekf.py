@@ -6,7 +6,8 @@ velocity ω (room frame). Motion model: constant
 velocity and constant angular velocity driven by white acceleration noise (``process_noise``).
 Measurement: the angles of one sweep, each sensor crossed at its own time offset, predicted from
 the state moved to that time (``Hypothesis.measure``). The policy — which hypotheses live, gating,
-noise adaptation — is host/filter.py's.
+noise adaptation — is host/filter.py's. host/native/ekf.c is the same algebra in C, which the
+tracker runs when it is built; this module stays the reference it is tested against.
 """
 from __future__ import annotations
 

@@ -21,6 +21,12 @@ pose and calibration of the station that made it (``stations``, ``calibrations``
 ``station``). A wrong P3P branch of one station's angles predicts another station's angles wrongly,
 so its innovations are gated and its score grows by gate² per angle: it is pruned at that
 station's first sweep; and no twin is spawned while another station's angles are being used.
+
+Compiled: where host/native is built (and DUALSWEEP_PURE_PYTHON is not set) each hypothesis' state
+lives in a buffer its C updates — one call per sweep for all hypotheses, one per crossing and
+hypothesis — and the policy here stays in Python for both. The numpy path (host/ekf.py and
+_update_one, _update_crossing_one here) is the reference: the same flags and hypotheses, poses to
+rounding (tests/host/test_native_ekf.py).
 """
 from __future__ import annotations
 
