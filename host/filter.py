@@ -440,7 +440,7 @@ class PoseTracker:
         if abs(t_ref - t_other) > self.max_pair_gap_s:
             return None
         az, el = (self._last[station, 0][0], self._last[station, 1][0])
-        prev = self._initial if self._initial is not None else self._last_pose
+        prev = self._initial if self._initial is not None else self._previous_pose()
         pose = self.stations[station]
         moved = not pose.is_identity
         if moved and prev is not None:
@@ -750,12 +750,19 @@ class PoseTracker:
         return PoseEstimate(t, p.copy(), R.copy(), quaternion_of(h.R), np.array(h.v),
                             np.array(h.w), h.pose_covariance(), rms, ambiguous, int(flags))
 
+    def _previous_pose(self):
+        """The last estimate's (R, p), None before the first."""
+        o = self._last_pose
+        if isinstance(o, np.ndarray):     # the C's pose buffer, its copy of (p, R)
+            return o[nh.PO_LAST_R:nh.PO_LAST_R + 9].reshape(3, 3), o[nh.PO_LAST_POS:nh.PO_LAST_R]
+        return o
+
     def _pose_estimate(self, o, t, rms, flags) -> PoseEstimate:
         """_estimate out of the buffer ekf_pose_out filled, each field a view of it (the same numbers)."""
         ambiguous = len(self._hyps) > 1
         if ambiguous:
             flags = int(flags) | _AMBIGUOUS
-        self._last_pose = (o[nh.PO_LAST_R:nh.PO_LAST_R + 9].reshape(3, 3), o[nh.PO_LAST_POS:nh.PO_LAST_R])
+        self._last_pose = o     # (R, p) taken out of it when a restart asks (_previous_pose)
         return PoseEstimate(t, o[nh.PO_POS:nh.PO_R], o[nh.PO_R:nh.PO_Q].reshape(3, 3), o[nh.PO_Q:nh.PO_VEL],
                             o[nh.PO_VEL:nh.PO_OMEGA], o[nh.PO_OMEGA:nh.PO_COV],
                             o[nh.PO_COV:nh.PO_LAST_POS].reshape(6, 6), rms, ambiguous, int(flags))
