@@ -210,6 +210,7 @@ def _check_axis(axis: int) -> int:
 
 
 _SEEN, _NO_FALL = int(PulseFlags.SEEN), int(PulseFlags.NO_FALL)  # plain ints: IntFlag's & is slow
+assert _SEEN | _NO_FALL == 0x09   # sweep_angles_times' test of both at once
 
 
 def _ticks(pulses, timing: str) -> list:
@@ -275,10 +276,16 @@ def sweep_angles_times(sweep: Sweep, tick_hz: float, *, timing: str = "centre") 
         _check_period(sweep)    # each raises its own error, in sweep_angles' and sweep_times' order
         _check_timing(timing)
         _check_tick_hz(tick_hz)
-    ticks = _ticks(sweep.pulses, timing)
-    # Python floats round as numpy's elementwise float64 operations do: the same numbers.
+    if timing == "centre":      # _ticks' numbers, in one comprehension: SEEN (0x01) and not NO_FALL (0x08)
+        nan = math.nan
+        ticks = [0.5 * (p.rise + p.fall) if p.flags & 0x09 == 0x01 else nan for p in sweep.pulses]
+    else:
+        ticks = _ticks(sweep.pulses, timing)
+    # Python floats round as numpy's elementwise float64 operations do (the same numbers), and
+    # cost less than numpy's calls on a handful of them.
     scale, sync = 2.0 * math.pi / sweep.period_ticks, sweep.sync_tick
-    return np.array([t * scale for t in ticks]), np.array([(sync + t) / tick_hz for t in ticks])
+    return (np.array([t * scale for t in ticks], dtype=float),
+            np.array([(sync + t) / tick_hz for t in ticks], dtype=float))
 
 
 def plane(axis: int, angle: float, calibration: Calibration = IDEAL) -> tuple[np.ndarray, float]:

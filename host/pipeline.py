@@ -532,19 +532,24 @@ class HostPipeline:
                             f"{constellation.name!r} has {constellation.size}: its sweeps are dropped; give a "
                             f"constellation with {len(sweep.pulses)} sensors (--constellation)")
             return
-        self._count_multiple(dev, sweep.base_station, [p.flags for p in sweep.pulses])
+        self._count_multiple(dev, sweep.base_station, [int(p.flags) for p in sweep.pulses])   # ints: IntFlag's & is slow
         if self._window_opens(dev, sweep.base_station, sweep.sync_tick, sweep.period_ticks):
             self._use_sweep(dev, sweep, arrival_s, out)
 
     def _count_multiple(self, dev: _Device, station: int, flags) -> None:
         """Warn once per station when most of its windows' pulses came with another (MULTIPLE): light that
         sweeps out of turn, which the board cannot tell from the station's own (a free-running station)."""
-        counts = dev.slots.setdefault(station, [0, 0])
+        counts = dev.slots.get(station)
+        if counts is None:
+            counts = dev.slots[station] = [0, 0]
+        seen = multiple = 0
         for f in flags:
-            f = int(f)     # a plain int: IntFlag's & is slow
             if f & _SEEN:
-                counts[0] += 1
-                counts[1] += bool(f & _MULTIPLE)
+                seen += 1
+                if f & _MULTIPLE:
+                    multiple += 1
+        counts[0] += seen
+        counts[1] += multiple
         if counts[0] < FOREIGN_CHECK_PULSES:
             return
         share, counts[:] = counts[1] / counts[0], [0, 0]

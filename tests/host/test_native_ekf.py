@@ -344,3 +344,30 @@ def test_per_pulse_pipeline_agrees(monkeypatch, constellation):
     assert_same_track(a, b)
     assert sa.crossings_used == sb.crossings_used > 100 * constellation.size
     assert any(e.flags & TrackFlags.GATED_OUTLIER for e, _ in b)
+
+
+def test_one_pass_angles_and_times_are_sweep_angles_and_sweep_times():
+    """The pipeline's per-sweep call gives the same numbers and errors as the two it replaces,
+    over random pulses, every flag combination, IntFlag or int flags, both timings."""
+    from host.measurement import sweep_angles, sweep_angles_times, sweep_times
+    rng = np.random.default_rng(0)
+    for k in range(1500):
+        n = int(rng.integers(0, 8))
+        pulses = tuple(protocol.SensorPulse(int(r), int(r + w), int(f) if k % 3 else PulseFlags(int(f)))
+                       for r, w, f in zip(rng.integers(0, 4_800_000, n), rng.integers(0, 3000, n),
+                                          rng.integers(0, 32, n)))
+        sweep = protocol.Sweep(int(rng.integers(2)), k, int(rng.integers(0, 2 ** 40)),
+                               int(rng.integers(1, 10_000_000)), pulses)
+        tick_hz = float(rng.uniform(1e6, 1e8))
+        for timing in ("centre", "rising"):
+            angles, times = sweep_angles_times(sweep, tick_hz, timing=timing)
+            assert np.array_equal(angles, sweep_angles(sweep, timing=timing), equal_nan=True)
+            assert np.array_equal(times, sweep_times(sweep, tick_hz, timing=timing), equal_nan=True)
+            assert angles.dtype == times.dtype == np.float64 and angles.shape == times.shape == (n,)
+    empty = protocol.Sweep(0, 1, 5, 10, ())
+    with pytest.raises(ValueError, match="period_ticks is 0"):
+        sweep_angles_times(protocol.Sweep(0, 1, 5, 0, ()), 72e6)
+    with pytest.raises(ValueError, match="timing is 'middle'; allowed: centre, rising"):
+        sweep_angles_times(empty, 72e6, timing="middle")
+    with pytest.raises(ValueError, match="tick_hz is 0.0; must be > 0"):
+        sweep_angles_times(empty, 0.0)
