@@ -343,33 +343,33 @@ class PoseTracker:
         if not self._hyps:
             return None
         flags = 0
-        self._last_dt = max(t - self._hyps[0].t, 0.0)
-        for h in self._hyps:
-            h.predict(t, self.q_scale * self.q_acc, self.q_scale * self.q_ang)
-        t_state = self._hyps[0].t   # later than t: a crossing older than the state (see update)
-        if self._native is None:
-            zl = [math.nan] * n
-            zl[sensor] = angle
-            dts = [t - t_state] * n
-        best = self._best_index()
+        hyps = self._hyps
         # One angle cannot tell a reflection from the object starting to move: the second gated
         # crossing in a row opens the process noise (update's "most sensors off at once").
         escape = self._gated_crossings >= 1
         # The process noise follows the mean NIS of a whole sweep, as with update: one angle's χ²(1)
         # is too noisy a test, and the decay per update would run n times faster.
-        if (station, axis) != self._sweep_key or len(self._sweep_nis) >= n:
-            if self._sweep_nis:
-                self._adapt(sum(self._sweep_nis) / len(self._sweep_nis), None, None, None)
-            self._sweep_nis, self._sweep_key = [], (station, axis)
-            for h in self._hyps:   # a new sweep: a new draw of the rotor's common angle error
-                if self._native is not None:
-                    h.new_sweep(self.common_share * self.noise_var)
-                else:
-                    h.b, h.Pxb, h.Pbb = 0.0, np.zeros(12), self.common_share * self.noise_var
+        new_sweep = (station, axis) != self._sweep_key or len(self._sweep_nis) >= n
+        pose = None
         if self._native is not None:
-            results = [self._update_crossing_native(h, station, axis, angle, sensor, t - t_state, escape)
-                       for h in self._hyps]
+            accepted, gated, rms, t_state, pose = self._crossing_native(station, axis, sensor, angle, t, escape,
+                                                                        new_sweep)
+            results, best = [(accepted, gated, rms)], 0
         else:
+            self._last_dt = max(t - self._hyps[0].t, 0.0)
+            for h in self._hyps:
+                h.predict(t, self.q_scale * self.q_acc, self.q_scale * self.q_ang)
+            t_state = self._hyps[0].t   # later than t: a crossing older than the state (see update)
+            zl = [math.nan] * n
+            zl[sensor] = angle
+            dts = [t - t_state] * n
+            best = self._best_index()
+            if new_sweep:
+                if self._sweep_nis:
+                    self._adapt(sum(self._sweep_nis) / len(self._sweep_nis), None, None, None)
+                self._sweep_nis, self._sweep_key = [], (station, axis)
+                for h in self._hyps:   # a new sweep: a new draw of the rotor's common angle error
+                    h.b, h.Pxb, h.Pbb = 0.0, np.zeros(12), self.common_share * self.noise_var
             results = [self._update_crossing_one(h, station, axis, zl, dts, sensor, escape) for h in self._hyps]
         accepted, gated, rms = results[best]
         if gated:
@@ -392,7 +392,42 @@ class PoseTracker:
         self._prune()
         if axis == 1 and n == 3 and len(self._hyps) < _MAX_HYPOTHESES:
             self._spawn_twins(station, t)
+        if pose is not None and len(self._hyps) == 1 and self._hyps[0] is hyps[0]:
+            self._reported = 0
+            return self._pose_estimate(pose, max(t, t_state), rms, flags)
         return self._estimate(max(t, t_state), rms, flags)
+
+    def _crossing_native(self, station, axis, sensor, angle, t, escape, new_sweep):
+        """update_crossing's prediction, new-sweep reset and _update_crossing_one of every hypothesis in
+        one call to the C: (accepted, gated, rms) of the best, t_state, the pose buffer (None: not one
+        hypothesis, or no quaternion)."""
+        q_predict = self.q_scale      # the prediction runs before the new sweep's adaptation
+        pbb = -1.0                    # C: no new sweep
+        if new_sweep:
+            if self._sweep_nis:
+                self._adapt(sum(self._sweep_nis) / len(self._sweep_nis), None, None, None)
+            self._sweep_nis, self._sweep_key = [], (station, axis)
+            pbb = self.common_share * self.noise_var
+        ffi, lib = self._native.ffi, self._native.lib
+        hyps, ptrs, tu, out = self._hyps, self._hyp_ptrs, self._tuning, self._crossing_out
+        if len(hyps) > len(ptrs):
+            ptrs = self._hyp_ptrs = ffi.new("double *[]", 2 * len(hyps))
+        for k, h in enumerate(hyps):
+            ptrs[k] = h.ptr
+        tu[nh.TU_NOISE_VAR], tu[nh.TU_Q_SCALE], tu[nh.TU_ESCAPE] = self.noise_var, self.q_scale, escape
+        pose = np.empty(lib.EKF_POSE_OUT_SIZE)
+        code = lib.ekf_tracker_crossing(ptrs, len(hyps), self._points_p, self._model_p[station, axis], axis, angle,
+                                        sensor, t, q_predict, pbb, tu, out, ffi.from_buffer("double[]", pose))
+        self.q_scale, self.noise_var, self._last_dt = out[nh.CR_Q_SCALE], out[nh.CR_NOISE_VAR], out[nh.CR_LAST_DT]
+        if code:
+            nh.raise_for(code)
+        self._reported = int(out[nh.CR_BEST])      # as _best_index
+        accepted = bool(out[nh.CR_ACCEPTED])
+        if accepted:
+            self._sweep_nis.append(out[nh.CR_D2])
+        single = len(hyps) == 1 and out[nh.CR_POSE_OK]
+        return (accepted, bool(out[nh.CR_GATED]), out[nh.CR_RMS] if accepted else math.nan, out[nh.CR_T_STATE],
+                pose if single else None)
 
     # -- internals ---------------------------------------------------------------------------
 
@@ -601,8 +636,8 @@ class PoseTracker:
         self._tl = ffi.new("double[]", len(self.points))
         self._t_ref = ffi.new("double[1]")
         self._tuning = ffi.new("double[]", lib.lib.EKF_TUNING_SIZE)
-        self._out = ffi.new("double[]", lib.lib.EKF_OUT_SIZE)
         self._sweep_out = ffi.new("double[]", lib.lib.EKF_SWEEP_OUT_SIZE)
+        self._crossing_out = ffi.new("double[]", lib.lib.EKF_CROSSING_OUT_SIZE)
         self._hyp_ptrs = ffi.new("double *[]", 8)
         tu = self._tuning
         tu[nh.TU_GATE2], tu[nh.TU_ADAPTIVE] = self.gate2, float(bool(self.adaptive_noise))
@@ -614,14 +649,6 @@ class PoseTracker:
         if self._native is not None:
             return nh.NativeHypothesis(self._native, R, p, P, t)
         return Hypothesis(R, p, P, t)
-
-    def _tune(self, h, escape: bool = False) -> bool:
-        """The tracker's state an update reads, into the C's tuning block; whether h is the best."""
-        tu = self._tuning
-        is_best = h is self._hyps[self._reported]
-        tu[nh.TU_NOISE_VAR], tu[nh.TU_Q_SCALE], tu[nh.TU_LAST_DT] = self.noise_var, self.q_scale, self._last_dt
-        tu[nh.TU_IS_BEST], tu[nh.TU_SCORED], tu[nh.TU_ESCAPE] = is_best, len(self._hyps) > 1, escape
-        return is_best
 
     def _sweep_native(self, station, axis, zp, n, seen, t_ref):
         """update's prediction and _update_one of every hypothesis in one call: (t_state, the best
@@ -643,21 +670,6 @@ class PoseTracker:
         accepted = bool(out[nh.SW_ACCEPTED])
         return (out[nh.SW_T_STATE], best, (accepted, bool(out[nh.SW_GATED]), out[nh.SW_RMS] if accepted else math.nan),
                 out[nh.SW_NIS])
-
-    def _update_crossing_native(self, h, station, axis, angle, sensor, dt, escape):
-        is_best = self._tune(h, escape)
-        out = self._out
-        code = self._native.lib.ekf_update_crossing(h.ptr, self._points_p, self._model_p[station, axis], axis,
-                                                    angle, sensor, dt, self._tuning, out)
-        self.q_scale, self.noise_var = out[nh.OUT_Q_SCALE], out[nh.OUT_NOISE_VAR]
-        if code:
-            nh.raise_for(code)
-        h.age += 1
-        if not out[nh.OUT_ACCEPTED]:
-            return False, True, math.nan
-        if is_best:
-            self._sweep_nis.append(out[nh.OUT_D2])
-        return True, False, out[nh.OUT_RMS]
 
     def _gate(self, nu, HP, H):
         """Normalised squared innovations ν²/S_ii (list) and which pass the gate (list of bools)."""

@@ -225,6 +225,7 @@ class HostPipeline:
         self._recent_poses: collections.deque[float] = collections.deque()
         self._now = 0.0
         self._first_arrival_s = math.inf
+        self._one_seen: dict[tuple[int, int], tuple[bool, ...]] = {}   # (sensors, sensor) -> PoseOutput.seen
         self.stations: dict[int, StationPose] = self.config.station_poses()
         self._one_station = list(self.stations) == [0] and self.stations[0].is_identity
 
@@ -381,8 +382,10 @@ class HostPipeline:
                 self._outgoing += self.session.request_info(dev.id, self._now)
             if not dev.ready:
                 self._hold(dev, msg)
-            elif type(msg) is Sweep:    # the per-sweep path, without _timed's dispatch
+            elif type(msg) is Sweep:    # the per-sweep and per-pulse paths, without _timed's dispatch
                 self._sweep(dev, msg, self._now, out)
+            elif type(msg) is Crossing:
+                self._crossing(dev, msg, self._now, out)
             else:
                 self._timed(dev, msg, self._now, out)
         elif isinstance(msg, DeviceInfo):
@@ -699,10 +702,16 @@ class HostPipeline:
         self.stats.crossings_used += 1
         if estimate is None:    # the track was lost: the next windows' crossings are gathered again
             return
-        used = self._stations_used(dev, estimate, tick_hz)
+        if self._one_station:
+            used, calibrated = (0,), 0 in dev.calibrations    # _stations_used's, without the call
+        else:
+            used = self._stations_used(dev, estimate, tick_hz)
+            calibrated = all(k in dev.calibrations for k in used)
+        seen = self._one_seen.get((n, crossing.sensor))
+        if seen is None:    # per sensor: True for it alone (tuples: kept, not rebuilt per crossing)
+            seen = self._one_seen[n, crossing.sensor] = tuple(i == crossing.sensor for i in range(n))
         out.append(PoseOutput(dev.id, estimate.time_s, arrival_s, crossing.seq, start.sweep_index, crossing.axis,
-                              estimate, tuple(i == crossing.sensor for i in range(n)),
-                              all(k in dev.calibrations for k in used), station, used, crossing.sensor))
+                              estimate, seen, calibrated, station, used, crossing.sensor))
         self.stats.poses += 1
         self.stats.last_residual = float(estimate.rms_residual)
 

@@ -27,6 +27,10 @@ int ekf_tracker_sweep(double *const *hyps, int nh, const double *points, const d
 int ekf_tracker_update(double *const *hyps, int nh, const double *points, const double *model, int axis,
                        const double *z, const double *times, int n, double t0, double *tuning, double *out,
                        double *pose);
+#define EKF_CROSSING_OUT_SIZE ...
+int ekf_tracker_crossing(double *const *hyps, int nh, const double *points, const double *model, int axis,
+                         double angle, int sensor, double t, double q_predict, double new_sweep_pbb,
+                         double *tuning, double *out, double *pose);
 int ekf_pose_out(const double *s, double *out);
 int ekf_close(const double *a, const double *b, double limit);
 int ekf_predict(double *s, double t, double q_acc, double q_ang);

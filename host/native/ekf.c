@@ -820,3 +820,58 @@ int ekf_close(const double *a, const double *b, double limit)
         q += d[i] * x[i];
     return q < limit;
 }
+
+int ekf_tracker_crossing(double *const *hyps, int nh, const double *points, const double *model, int axis,
+                         double angle, int sensor, double t, double q_predict, double new_sweep_pbb,
+                         double *tuning, double *out, double *pose)
+{
+    double last_dt = t - hyps[0][EKF_T];
+    last_dt = 0.0 > last_dt ? 0.0 : last_dt;     /* Python's max(x, 0.0) */
+    tuning[EKF_TU_LAST_DT] = last_dt;
+    out[EKF_CR_LAST_DT] = last_dt;
+    out[EKF_CR_Q_SCALE] = tuning[EKF_TU_Q_SCALE];
+    out[EKF_CR_NOISE_VAR] = tuning[EKF_TU_NOISE_VAR];
+    out[EKF_CR_POSE_OK] = 0.0;
+    double q_acc = q_predict * tuning[EKF_TU_Q_ACC], q_ang = q_predict * tuning[EKF_TU_Q_ANG];
+    for (int k = 0; k < nh; k++) {
+        int err = ekf_predict(hyps[k], t, q_acc, q_ang);
+        if (err)
+            return err;
+    }
+    double t_state = hyps[0][EKF_T];
+    out[EKF_CR_T_STATE] = t_state;
+    int best = 0;
+    for (int k = 1; k < nh; k++)        /* the first lowest score, as min() */
+        if (hyps[k][EKF_SCORE] < hyps[best][EKF_SCORE])
+            best = k;
+    out[EKF_CR_BEST] = best;
+    if (new_sweep_pbb >= 0.0)           /* a new sweep: a new draw of the rotor's common angle error */
+        for (int k = 0; k < nh; k++) {
+            hyps[k][EKF_B] = 0.0;
+            hyps[k][EKF_PBB] = new_sweep_pbb;
+            memset(hyps[k] + EKF_PXB, 0, 12 * sizeof(double));
+        }
+    tuning[EKF_TU_SCORED] = nh > 1;
+    for (int k = 0; k < nh; k++) {
+        double res[EKF_OUT_SIZE];
+        tuning[EKF_TU_IS_BEST] = k == best;
+        int err = ekf_update_crossing(hyps[k], points, model, axis, angle, sensor, t - t_state, tuning, res);
+        tuning[EKF_TU_Q_SCALE] = out[EKF_CR_Q_SCALE] = res[EKF_OUT_Q_SCALE];
+        tuning[EKF_TU_NOISE_VAR] = out[EKF_CR_NOISE_VAR] = res[EKF_OUT_NOISE_VAR];
+        if (err)
+            return err;
+        hyps[k][EKF_AGE] += 1.0;
+        if (k == best) {
+            out[EKF_CR_ACCEPTED] = res[EKF_OUT_ACCEPTED];
+            out[EKF_CR_GATED] = res[EKF_OUT_GATED];
+            out[EKF_CR_RMS] = res[EKF_OUT_RMS];
+            out[EKF_CR_D2] = res[EKF_OUT_D2];
+        }
+    }
+    int report = 0;
+    for (int k = 1; k < nh; k++)
+        if (hyps[k][EKF_SCORE] < hyps[report][EKF_SCORE])
+            report = k;
+    out[EKF_CR_POSE_OK] = ekf_pose_out(hyps[report], pose) == EKF_OK;
+    return EKF_OK;
+}

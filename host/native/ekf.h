@@ -78,6 +78,19 @@
 #define EKF_SW_POSE_OK 11      /* ... 1: the pose of the best hypothesis is written */
 #define EKF_SWEEP_OUT_SIZE 12
 
+/* outputs of a tracker's crossing (all hypotheses) */
+#define EKF_CR_T_STATE 0       /* the state's time after the prediction, s */
+#define EKF_CR_BEST 1          /* the index of the best hypothesis (the first lowest score) */
+#define EKF_CR_ACCEPTED 2      /* ... its update: the angle was used */
+#define EKF_CR_GATED 3         /* ... the angle was gated */
+#define EKF_CR_RMS 4           /* ... its posterior residual, rad */
+#define EKF_CR_D2 5            /* ... the angle's normalised innovation */
+#define EKF_CR_Q_SCALE 6       /* the tracker's process-noise scale after the crossing */
+#define EKF_CR_NOISE_VAR 7     /* ... its angle noise variance */
+#define EKF_CR_LAST_DT 8       /* the prediction's step, s */
+#define EKF_CR_POSE_OK 9       /* 1: the pose of the best hypothesis after the update is written */
+#define EKF_CROSSING_OUT_SIZE 10
+
 #define EKF_MAX_SENSORS 64
 
 /* return codes */
@@ -93,6 +106,9 @@ int ekf_tracker_sweep(double *const *hyps, int nh, const double *points, const d
 int ekf_tracker_update(double *const *hyps, int nh, const double *points, const double *model, int axis,
                        const double *z, const double *times, int n, double t0, double *tuning, double *out,
                        double *pose);
+int ekf_tracker_crossing(double *const *hyps, int nh, const double *points, const double *model, int axis,
+                         double angle, int sensor, double t, double q_predict, double new_sweep_pbb,
+                         double *tuning, double *out, double *pose);
 int ekf_pose_out(const double *s, double *out);
 int ekf_close(const double *a, const double *b, double limit);
 int ekf_predict(double *s, double t, double q_acc, double q_ang);
