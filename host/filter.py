@@ -270,12 +270,11 @@ class PoseTracker:
         """update with a track and fixed noise, in one call to the C: the sweep's times, the prediction,
         _update_one of every hypothesis and the pose of the best."""
         ffi, lib = self._native.ffi, self._native.lib
-        hyps, ptrs, tu, out = self._hyps, self._hyp_ptrs, self._tuning, self._sweep_out
+        hyps, ptrs, tu, out = self._hyps, self._hyp_ptrs, self._tune(), self._sweep_out
         if len(hyps) > len(ptrs):
             ptrs = self._hyp_ptrs = ffi.new("double *[]", 2 * len(hyps))
         for k, h in enumerate(hyps):
             ptrs[k] = h.ptr
-        tu[nh.TU_NOISE_VAR], tu[nh.TU_Q_SCALE] = self.noise_var, self.q_scale
         pose = np.empty(lib.EKF_POSE_OUT_SIZE)
         code = lib.ekf_tracker_update(ptrs, len(hyps), self._points_p, self._model_p[station, axis], axis,
                                       ffi.from_buffer("double[]", np.ascontiguousarray(z)),
@@ -409,12 +408,12 @@ class PoseTracker:
             self._sweep_nis, self._sweep_key = [], (station, axis)
             pbb = self.common_share * self.noise_var
         ffi, lib = self._native.ffi, self._native.lib
-        hyps, ptrs, tu, out = self._hyps, self._hyp_ptrs, self._tuning, self._crossing_out
+        hyps, ptrs, tu, out = self._hyps, self._hyp_ptrs, self._tune(), self._crossing_out
         if len(hyps) > len(ptrs):
             ptrs = self._hyp_ptrs = ffi.new("double *[]", 2 * len(hyps))
         for k, h in enumerate(hyps):
             ptrs[k] = h.ptr
-        tu[nh.TU_NOISE_VAR], tu[nh.TU_Q_SCALE], tu[nh.TU_ESCAPE] = self.noise_var, self.q_scale, escape
+        tu[nh.TU_ESCAPE] = escape
         pose = np.empty(lib.EKF_POSE_OUT_SIZE)
         code = lib.ekf_tracker_crossing(ptrs, len(hyps), self._points_p, self._model_p[station, axis], axis, angle,
                                         sensor, t, q_predict, pbb, tu, out, ffi.from_buffer("double[]", pose))
@@ -639,10 +638,15 @@ class PoseTracker:
         self._sweep_out = ffi.new("double[]", lib.lib.EKF_SWEEP_OUT_SIZE)
         self._crossing_out = ffi.new("double[]", lib.lib.EKF_CROSSING_OUT_SIZE)
         self._hyp_ptrs = ffi.new("double *[]", 8)
+        self._tuning[nh.TU_MAX_NOISE_VAR] = _MAX_NOISE_VAR
+
+    def _tune(self):
+        """The tracker's settings into the C's tuning block, as they are now (each call reads them)."""
         tu = self._tuning
-        tu[nh.TU_GATE2], tu[nh.TU_ADAPTIVE] = self.gate2, float(bool(self.adaptive_noise))
-        tu[nh.TU_Q_ACC], tu[nh.TU_Q_ANG] = self.q_acc, self.q_ang
-        tu[nh.TU_MAX_NOISE_VAR], tu[nh.TU_COMMON] = _MAX_NOISE_VAR, self.common_share
+        tu[nh.TU_NOISE_VAR], tu[nh.TU_Q_SCALE], tu[nh.TU_GATE2] = self.noise_var, self.q_scale, self.gate2
+        tu[nh.TU_Q_ACC], tu[nh.TU_Q_ANG], tu[nh.TU_COMMON] = self.q_acc, self.q_ang, self.common_share
+        tu[nh.TU_ADAPTIVE] = bool(self.adaptive_noise)
+        return tu
 
     def _hypothesis(self, R, p, P, t):
         """A new hypothesis: its state in the C's buffer when the native code runs."""
@@ -653,12 +657,11 @@ class PoseTracker:
     def _sweep_native(self, station, axis, zp, n, seen, t_ref):
         """update's prediction and _update_one of every hypothesis in one call: (t_state, the best
         hypothesis' index, its (accepted, gated, rms), its mean NIS)."""
-        hyps, ptrs, tu, out = self._hyps, self._hyp_ptrs, self._tuning, self._sweep_out
+        hyps, ptrs, tu, out = self._hyps, self._hyp_ptrs, self._tune(), self._sweep_out
         if len(hyps) > len(ptrs):
             ptrs = self._hyp_ptrs = self._native.ffi.new("double *[]", 2 * len(hyps))
         for k, h in enumerate(hyps):
             ptrs[k] = h.ptr
-        tu[nh.TU_NOISE_VAR], tu[nh.TU_Q_SCALE] = self.noise_var, self.q_scale
         code = self._native.lib.ekf_tracker_sweep(ptrs, len(hyps), self._points_p, self._model_p[station, axis],
                                                   axis, zp, self._tl, n, seen, t_ref, tu, out)
         self.q_scale, self.noise_var, self._last_dt = out[nh.SW_Q_SCALE], out[nh.SW_NOISE_VAR], out[nh.SW_LAST_DT]
