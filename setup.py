@@ -11,7 +11,8 @@ from setuptools import setup
 from setuptools.command.build_ext import build_ext
 
 NATIVE = [
-    "host/native/build.py:ffibuilder",
+    "firmware_model/native/build.py:ffibuilder",  # the board's chip and firmware core (firmware_model/native)
+    "host/native/build.py:ffibuilder",            # the tracker's EKF algebra (host/native)
 ]
 
 

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Sequence
 
 import numpy as np
 import simpy
@@ -48,6 +49,31 @@ class Crossing:
     station: int = 0      # the base station's id (sync code); angle_rad is in its frame
 
 
+def _check_object_ids(object_ids, count: int) -> list[int]:
+    if object_ids is None:
+        return list(range(count))
+    ids = list(object_ids)
+    if len(ids) != count:
+        raise ValueError(f"object_ids {ids}: need one id per object, {count} objects")
+    if any(not isinstance(i, (int, np.integer)) or isinstance(i, bool) or i < 0 for i in ids) or len(set(ids)) != count:
+        raise ValueError(f"object_ids {ids}: must be distinct integers >= 0")
+    return [int(i) for i in ids]
+
+
+@dataclass(frozen=True)
+class EdgeColumns:
+    """Edges as columns (n,), in `advance`'s order: row i is Edge(time_ps[i], object_id[i], sensor[i], rising[i])."""
+
+    time_ps: np.ndarray    # int64, emulated ps
+    object_id: np.ndarray  # int64
+    sensor: np.ndarray     # int64
+    rising: np.ndarray     # bool
+
+
+_NO_EDGES = EdgeColumns(np.empty(0, np.int64), np.empty(0, np.int64), np.empty(0, np.int64), np.empty(0, bool))
+_CROSSING_FIELDS = ("time_ps", "object_id", "sensor", "axis", "angle_rad", "position", "lit", "station")
+
+
 class _Object:
     def __init__(self, object_id: int, oc, seed: int, n_stations: int = 1):
         self.object_id = object_id
@@ -69,6 +95,13 @@ class _Object:
         pos = np.swapaxes(rot @ self.constellation.positions.T, 1, 2) + p[:, None, :]
         nrm = np.swapaxes(rot @ self.constellation.normals.T, 1, 2)
         return pos, nrm, rot, p
+
+    def positions_at_own_times(self, t_s: np.ndarray) -> np.ndarray:
+        """The positions of sensors_at_own_times alone (the crossing solver needs no normals)."""
+        shape = t_s.shape
+        rot, p = self.trajectory.pose(t_s.ravel())
+        rot, p = rot.reshape(shape + (3, 3)), p.reshape(shape + (3,))
+        return (rot @ self.constellation.positions[:, :, None])[..., 0] + p
 
     def sensors_at_own_times(self, t_s: np.ndarray):
         """Sensor s at time t_s[..., s]: positions, normals (..., S, 3), poses (..., S, 3, 3), (..., S, 3)."""
@@ -103,9 +136,13 @@ class _Station:
 
 
 class _Pending:
-    """Rows produced ahead of time (numpy columns), handed out in (time, object, sensor) order."""
+    """Rows produced ahead of time (numpy columns), handed out in (time, object, sensor) order, as
+    columns or as objects (`make`: per-column lists -> one object per row), made as they are handed
+    out so they live no longer than their consumer keeps them. The rows are sorted once per batch of
+    new rows (a producer's chunk)."""
 
-    def __init__(self):
+    def __init__(self, make):
+        self.make = make
         self.rows: dict | None = None
         self.start = 0          # rows before this were handed out
         self.new: list[dict] = []
@@ -115,7 +152,7 @@ class _Pending:
             self.new.append(columns)
 
     def pop_before(self, t: int) -> dict | None:
-        """The rows with time < t, sorted; None if there are none."""
+        """The rows with time < t, sorted, as columns; None if there are none."""
         if self.new:
             parts = ([{k: v[self.start:] for k, v in self.rows.items()}] if self.rows else []) + self.new
             rows = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
@@ -131,6 +168,29 @@ class _Pending:
         self.start = end
         return out
 
+    def pop_objects_before(self, t: int) -> list:
+        """The rows with time < t, sorted, as objects."""
+        rows = self.pop_before(t)
+        if rows is None:
+            return []
+        return self.make({k: (v.tolist() if v.ndim == 1 else list(v)) for k, v in rows.items()})
+
+
+def _make_edges(rows: dict) -> list[Edge]:
+    return list(map(Edge, rows["time"], rows["object"], rows["sensor"], rows["rising"]))
+
+
+def _make_crossings(rows: dict) -> list[Crossing]:
+    # Filled in directly: a frozen dataclass's __init__ sets each field through object.__setattr__,
+    # which costs more than the rest of the world per crossing. The same fields, in order.
+    new, out = object.__new__, []
+    for values in zip(rows["time"], rows["object"], rows["sensor"], rows["axis"], rows["angle"], rows["position"],
+                      rows["lit"], rows["station"]):
+        crossing = new(Crossing)
+        crossing.__dict__.update(zip(_CROSSING_FIELDS, values))
+        out.append(crossing)
+    return out
+
 
 class _Light:
     """Light reaching one sensor in one chunk: Gaussian laser pulses and rectangular sync floods."""
@@ -144,13 +204,19 @@ class _Light:
 class World:
     """The emulated world of 1..4 base stations and their tracked objects (see module docstring)."""
 
-    def __init__(self, config: WorldConfig, seed: int):
+    def __init__(self, config: WorldConfig, seed: int, object_ids: Sequence[int] | None = None):
+        """`object_ids`: each of config.objects' id (default 0, 1, ...). A world of a sub-list of a rig's
+        objects with their ids in the full list gives those objects' edges and crossings exactly as the
+        full world does (every random stream is the object's and sensor's own), so objects can be
+        spread over processes."""
         self.config, self.seed = config, seed
+        object_ids = _check_object_ids(object_ids, len(config.objects))
         self.env = simpy.Environment()
         self.stations = self._build_stations(config, seed)
         self.timeline = self.stations[0].timeline
         self.rotor_period_ps = round(1e12 / config.rotor_rate_hz)
-        self.objects = [_Object(i, oc, seed, len(self.stations)) for i, oc in enumerate(config.objects)]
+        self.objects = [_Object(i, oc, seed, len(self.stations)) for i, oc in zip(object_ids, config.objects)]
+        self._by_id = {obj.object_id: obj for obj in self.objects}
         fe = config.front_end
         self._gain = fe.transimpedance_ohm * fe.responsivity_a_w * fe.area_m2    # V per W/m^2
         self._v_hi, self._v_lo = fe.threshold_v + fe.hysteresis_v / 2, fe.threshold_v - fe.hysteresis_v / 2
@@ -174,8 +240,8 @@ class World:
         # A free-running station produces each chunk this long before its origin: the front-end step
         # that takes it (the first whose end is past that origin) may start two station-0 chunks before.
         self._lead_ps = int((2 * REVS_PER_CHUNK + 2) * 1e12 / config.rotor_rate_hz * 1.05)
-        self._edges = _Pending()
-        self._crossings = _Pending()
+        self._edges = _Pending(_make_edges)
+        self._crossings = _Pending(_make_crossings)
         self._taken: list[Crossing] = []
         self._until = 0
         self._next_wake = 0   # the earliest time a producer waits for (front ends follow producers)
@@ -208,22 +274,42 @@ class World:
 
     def advance(self, until_ps: int) -> list[Edge]:
         """Run up to until_ps; every edge with previous until <= time_ps < until_ps, sorted."""
+        self._run_to(until_ps)
+        return self._edges.pop_objects_before(self._until)
+
+    def advance_columns(self, until_ps: int) -> EdgeColumns:
+        """`advance` as numpy columns, without an Edge object per edge (for consumers that take arrays)."""
+        self._run_to(until_ps)
+        rows = self._edges.pop_before(self._until)
+        if rows is None:
+            return _NO_EDGES
+        return EdgeColumns(rows["time"], rows["object"], rows["sensor"], rows["rising"])
+
+    def _run_to(self, until_ps: int) -> None:
         until_ps = int(until_ps)
         if until_ps < self._until:
             raise ValueError(f"advance(until_ps={until_ps}): time only moves forward (now {self._until})")
         if until_ps > self._next_wake:  # else no process is due before until_ps: skip SimPy's overhead
             self.env.run(until=until_ps)
         self._until = until_ps
-        rows = self._edges.pop_before(until_ps)
-        if rows is None:
-            return []
-        return list(map(Edge, rows["time"].tolist(), rows["object"].tolist(), rows["sensor"].tolist(),
-                        rows["rising"].tolist()))
 
     def pose_at(self, object_id: int, time_ps: int) -> tuple[np.ndarray, np.ndarray]:
         """Ground-truth pose of an object in the room frame: (R (3, 3) object->room, p (3,))."""
-        rot, p = self.objects[object_id].trajectory.pose(np.array([time_ps * 1e-12]))
+        rot, p = self._object(object_id).trajectory.pose(np.array([time_ps * 1e-12]))
         return np.array(rot[0]), np.array(p[0])
+
+    def poses_at(self, object_id: int, times_ps) -> tuple[np.ndarray, np.ndarray]:
+        """Ground-truth poses at many times in one vectorised call: (R (M, 3, 3), p (M, 3)), row i equal
+        to the bit to pose_at(object_id, times_ps[i]) (the trajectories are elementwise in time)."""
+        t = np.array([time_ps * 1e-12 for time_ps in times_ps], float)  # the same int -> s rounding as pose_at
+        rot, p = self._object(object_id).trajectory.pose(t)
+        return np.ascontiguousarray(rot), np.ascontiguousarray(p)
+
+    def _object(self, object_id: int) -> _Object:
+        try:
+            return self._by_id[object_id]
+        except KeyError:
+            raise KeyError(f"object_id {object_id}: this world has objects {sorted(self._by_id)}") from None
 
     @property
     def crossings(self) -> list[Crossing]:
@@ -401,7 +487,7 @@ class World:
         ok = np.zeros((K, S), bool)
         previous = np.zeros((K, S))
         for _ in range(60):
-            pos, _, _, _ = obj.sensors_at_own_times((ch.origin + ch.time_of_angle(axis, angle)) * 1e-12)
+            pos = obj.positions_at_own_times((ch.origin + ch.time_of_angle(axis, angle)) * 1e-12)
             new = optics.plane_angle(st.to_station(pos) - center, axis, tilt)
             step = np.mod(new - angle + np.pi, 2 * np.pi) - np.pi
             ratio = np.divide(step, previous, out=np.zeros_like(step), where=np.abs(previous) > 1e-11)
@@ -443,7 +529,7 @@ class World:
             speed = np.cos(tilt) * np.sum(optics.central_ray(angle, axis) * q, -1) * rate       # m/ps
             if not obj.trajectory.is_static:
                 h = 1e-6  # a forward difference is plenty: n . v changes the width by < 1 %
-                p_plus, _, _, _ = obj.sensors_at_own_times(t_s + h)
+                p_plus = obj.positions_at_own_times(t_s + h)
                 vel = st.to_station(p_plus - pos_room, direction=True) / h * 1e-12             # m/ps
                 speed = speed - np.sum(optics.normal(angle, axis, tilt) * vel, -1)
             w = optics.beam_radius(r, laser.waist_radius_m, laser.waist_distance_m, laser.divergence_rad)
@@ -510,8 +596,4 @@ class World:
         return out
 
     def _collect_crossings(self) -> None:
-        rows = self._crossings.pop_before(self._until)
-        if rows is not None:
-            self._taken += map(Crossing, rows["time"].tolist(), rows["object"].tolist(), rows["sensor"].tolist(),
-                               rows["axis"].tolist(), rows["angle"].tolist(), list(rows["position"]),
-                               rows["lit"].tolist(), rows["station"].tolist())
+        self._taken += self._crossings.pop_objects_before(self._until)

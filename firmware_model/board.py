@@ -2,9 +2,18 @@
 
 Comparator edges in (emulated picoseconds), bytes with their arrival time at the host out; optionally
 (evaluation only) a trace of when each frame passed each stage on the way.
+
+With ``[board] firmware = "model"`` the chip and firmware run in one of two engines that give the same
+bytes, times, frame trace and handler cycles: the native one (firmware_model/native: chip.py's event
+model in C around the C firmware core, one C call per advance) or the pure-Python Chip + Firmware.
+``Board(..., native=None)`` (the default) takes the native engine when its extension was built and the
+environment variable DUALSWEEP_PURE_PYTHON is not "1"; ``native=True`` requires it, ``native=False``
+runs Python (whose ``board.firmware`` and ``board.chip`` are the full Python objects; the native
+board's are read-only views of the counters and registers).
 """
 from __future__ import annotations
 
+import os
 from collections import deque
 from dataclasses import dataclass
 from fractions import Fraction
@@ -19,12 +28,28 @@ from .config import BoardConfig
 from .crystal import Crystal
 from .firmware import Firmware
 from .firmware_params import FirmwareParams
+from .native.board_engine import BoardEngine, ChipView, FirmwareView, available as native_available
 from .sync_spec import build_sync_spec
 
 STREAM_BOARD = 41  # this stage's random stream number (docs/architecture.md, "Units and time")
 # NVIC priorities the C firmware compiles in (firmware/hw/hw.h), as [board] keys
 IMAGE_PRIORITIES = {"timer_irq_priority": 1, "gpio_irq_priority": 1, "uart_irq_priority": 3}
 HOST_BUFFER_BYTES = 128  # the bridge's host-to-UART buffer (the FT232R's 128-byte transmit buffer)
+PURE_PYTHON_ENV = "DUALSWEEP_PURE_PYTHON"  # "1": never the native engine
+
+
+def use_native(config: BoardConfig, native: bool | None) -> bool:
+    """Whether a Board runs the native engine: ``native`` if given (True needs the model firmware and the
+    built extension), else when both are there and DUALSWEEP_PURE_PYTHON is not "1"."""
+    if native is None:
+        return config.firmware == "model" and native_available() and os.environ.get(PURE_PYTHON_ENV) != "1"
+    if native and config.firmware != "model":
+        raise ValueError(f"Board(native=True) runs the model firmware; [board] firmware = {config.firmware!r} "
+                         f"runs the ARM image (use native=None or False)")
+    if native and not native_available():
+        raise ValueError("Board(native=True): the native board engine is not built (python "
+                         "`python setup.py build_ext --inplace`, or pip install with a C compiler); use native=None")
+    return bool(native)
 
 
 @dataclass(frozen=True)
@@ -45,7 +70,7 @@ class Board:
     """The LPC1313 board of one tracked object, run event to event in exact PCLK cycles."""
 
     def __init__(self, config: BoardConfig, *, sensor_count: int, device_id: int, seed: int,
-                 nominal_rotor_hz: float, trace: bool = False) -> None:
+                 nominal_rotor_hz: float, trace: bool = False, native: bool | None = None) -> None:
         if not 1 <= sensor_count <= MAX_SENSORS:
             raise ValueError(f"sensor_count = {sensor_count}: the board takes 1..{MAX_SENSORS} sensors "
                              f"(4 timer captures + 12 GPIO pins)")
@@ -63,7 +88,14 @@ class Board:
         self.crystal = Crystal(config.pclk_hz, error_ppm, config.drift_ppm, config.drift_period_s, phase)
         tick_hz = config.pclk_hz // (config.prescaler + 1)
         period_ticks, rotor_rate_mhz = round(tick_hz / nominal_rotor_hz), round(nominal_rotor_hz * 1000)
-        if config.firmware == "model":
+        self.engine: BoardEngine | None = None  # the native chip and firmware, when they run
+        if use_native(config, native):
+            self.engine = BoardEngine(config, FirmwareParams.for_board(
+                config, sensor_count=sensor_count, device_id=device_id, period_ticks=period_ticks,
+                rotor_rate_mhz=rotor_rate_mhz), jitter_seed, trace, self.crystal)
+            self.firmware = FirmwareView(self.engine, sensor_count)
+            self.chip = ChipView(self.engine)
+        elif config.firmware == "model":
             self.firmware = Firmware(config, sensor_count=sensor_count, device_id=device_id,
                                      period_ticks=period_ticks, rotor_rate_mhz=rotor_rate_mhz,
                                      spec=build_sync_spec(tick_hz))
@@ -76,7 +108,8 @@ class Board:
             self.chip = _arm_chip(config, FirmwareParams.for_board(
                 config, sensor_count=sensor_count, device_id=device_id, period_ticks=period_ticks,
                 rotor_rate_mhz=rotor_rate_mhz))
-        self.bridge = UsbBridge(config.usb_latency_timer_ms, config.usb_packet_bytes)
+        # the Python path's USB bridge (the native engine has its own)
+        self.bridge = UsbBridge(config.usb_latency_timer_ms, config.usb_packet_bytes) if self.engine is None else None
         self._host_byte_ps = Fraction(10 * 10**12, config.baud)  # the bridge sends at the requested rate
         self._host_line_free = Fraction(0)
         self.now_ps = 0
@@ -86,7 +119,8 @@ class Board:
         self._line_bytes = self._host_bytes = 0
         if trace:
             self._done = []
-            self.firmware.trace = []
+            if self.engine is None:
+                self.firmware.trace = []
 
     @property
     def crystal_ppm(self) -> float:
@@ -111,17 +145,16 @@ class Board:
         return the USB packets (arrival ps at the host, data) that reach the host before until_ps."""
         if until_ps < self.now_ps:
             raise ValueError(f"advance(until_ps={until_ps}): time only moves forward (now {self.now_ps})")
+        if self.engine is not None:
+            return self._advance_native(until_ps, edges)
         crystal, chip = self.crystal, self.chip
         if edges:
             times = [e.time_ps for e in edges]
             sensors = [e.sensor for e in edges]
             if not (self.now_ps <= times[0] and times[-1] < until_ps and all(map(le, times, times[1:]))):
-                bad = next(t for t, prev in zip(times, [self.now_ps] + times)
-                           if not prev <= t < until_ps)
-                raise ValueError(f"edge at {bad} ps is outside [{self.now_ps}, {until_ps}) or out of order")
+                self._bad_time(times, until_ps)
             if not (0 <= min(sensors) and max(sensors) < self.sensor_count):
-                bad = next(s for s in sensors if not 0 <= s < self.sensor_count)
-                raise ValueError(f"edge of sensor {bad}: this board has {self.sensor_count} sensors")
+                self._bad_sensor(edges)
             # sampled at the next PCLK edge
             chip.pin_changes(sensors, [c + 1 for c in crystal.cycles_at(times)],
                              [1 if e.rising else 0 for e in edges])
@@ -144,6 +177,33 @@ class Board:
         if tracing:
             self._trace_delivered(packets)
         return packets
+
+    def _advance_native(self, until_ps: int, edges: Sequence) -> list[tuple[int, bytes]]:
+        """advance() in the native engine: chip, UART line, bridge and trace in one call."""
+        if edges:
+            times = [e.time_ps for e in edges]
+            codes = [e.sensor * 2 + (1 if e.rising else 0) for e in edges]  # sensor and level in one word
+            if not (self.now_ps <= times[0] and times[-1] < until_ps and all(map(le, times, times[1:]))):
+                self._bad_time(times, until_ps)
+            if not (0 <= min(codes) and max(codes) < 2 * self.sensor_count):  # code >= 0 iff sensor >= 0
+                self._bad_sensor(edges)
+        else:
+            times = codes = ()
+        packets, done = self.engine.advance(times, codes, until_ps)
+        self.now_ps = until_ps
+        if self._done is not None and done:
+            tick_ps = self.tick_to_ps
+            self._done += [FrameTrace(seq, kind, tick_ps(end) if end >= 0 else None, *rest)
+                           for seq, kind, end, *rest in done]
+        return packets
+
+    def _bad_time(self, times: list[int], until_ps: int) -> None:
+        bad = next(t for t, prev in zip(times, [self.now_ps] + times) if not prev <= t < until_ps)
+        raise ValueError(f"edge at {bad} ps is outside [{self.now_ps}, {until_ps}) or out of order")
+
+    def _bad_sensor(self, edges: Sequence) -> None:
+        bad = next(e.sensor for e in edges if not 0 <= e.sensor < self.sensor_count)
+        raise ValueError(f"edge of sensor {bad}: this board has {self.sensor_count} sensors")
 
     def take_frame_trace(self) -> list[FrameTrace]:
         """The frames that have reached the host since the last call, in the order sent (Board(trace=True))."""
