@@ -21,6 +21,12 @@ pose and calibration of the station that made it (``stations``, ``calibrations``
 ``station``). A wrong P3P branch of one station's angles predicts another station's angles wrongly,
 so its innovations are gated and its score grows by gate² per angle: it is pruned at that
 station's first sweep; and no twin is spawned while another station's angles are being used.
+
+Compiled: where host/native is built (and DUALSWEEP_PURE_PYTHON is not set) each hypothesis' state
+lives in a buffer its C updates — one call per sweep for all hypotheses, one per crossing and
+hypothesis — and the policy here stays in Python for both. The numpy path (host/ekf.py and
+_update_one, _update_crossing_one here) is the reference: the same flags and hypotheses, poses to
+rounding (tests/host/test_native_ekf.py).
 """
 from __future__ import annotations
 
@@ -30,9 +36,11 @@ from enum import IntFlag
 
 import numpy as np
 
+from host import native
 from host.ekf import EYE12, Hypothesis, log_det, process_noise
 from host.geometry import quaternion_of
 from host.measurement import ANGLE_RESOLUTION, IDEAL, IDENTITY, Calibration, StationPose, predict_angles
+from host.native import hypothesis as nh
 from host.solvers import PoseError, constellation_arrays, pose_distance, scalar, solve_pose
 
 
@@ -60,6 +68,10 @@ class TrackFlags(IntFlag):
     COASTING = 0x04       # no angle of this sweep was used: the pose is a prediction only
     AMBIGUOUS = 0x08      # several P3P hypotheses still fit; the best-scoring one is reported
     REINITIALISED = 0x10  # the track was lost (too many rejected sweeps) and restarted
+
+
+# plain ints for the per-sweep flag arithmetic: IntFlag's | is slow
+_AMBIGUOUS, _GATED, _COASTING = int(TrackFlags.AMBIGUOUS), int(TrackFlags.GATED_OUTLIER), int(TrackFlags.COASTING)
 
 
 @dataclass(frozen=True, eq=False)
@@ -161,6 +173,10 @@ class PoseTracker:
         self._sweep_nis: list[float] = []   # update_crossing: the current sweep's normalised innovations ...
         self._sweep_key = None              # ... and its (station, axis)
         self._lost = False          # update_crossing lost the track: the next start says REINITIALISED
+        self._native = None
+        lib = native.library()
+        if lib is not None and len(self.points) <= lib.lib.EKF_MAX_SENSORS:
+            self._setup_native(lib)
 
     @property
     def initialised(self) -> bool:
@@ -196,16 +212,26 @@ class PoseTracker:
         if z.shape != (n,):
             raise ValueError(f"angles must have shape ({n},) for this {n}-sensor constellation, got {z.shape}")
         t0 = float(time_s)
-        if times_s is None:
-            tl = [t0] * n
-        else:
+        if times_s is not None:
             times = np.asarray(times_s, float)
             if times.shape != (n,):
                 raise ValueError(f"times_s must have shape ({n},), got {times.shape}")
-            tl = [t if math.isfinite(t) else t0 for t in times.tolist()]
-        zl = z.tolist()
-        seen = [i for i, a in enumerate(zl) if math.isfinite(a)]
-        t_ref = max(tl[i] for i in seen) if seen else t0
+        nat = self._native
+        if nat is not None and self._hyps and not self.adaptive_noise:
+            return self._update_native(axis, z, None if times_s is None else times, t0, station, n)
+        if nat is not None:
+            # The C reads the angles and times where they are and keeps each sensor's time in tl.
+            ffi, lib = nat.ffi, nat.lib
+            zp = ffi.from_buffer("double[]", np.ascontiguousarray(z))
+            tp = ffi.NULL if times_s is None else ffi.from_buffer("double[]", np.ascontiguousarray(times))
+            seen = lib.ekf_sweep_times(zp, tp, n, t0, self._tl, self._t_ref)
+            t_ref = self._t_ref[0]
+            tl = None
+        else:
+            tl = [t0] * n if times_s is None else [t if math.isfinite(t) else t0 for t in times.tolist()]
+            zl = z.tolist()
+            seen = [i for i, a in enumerate(zl) if math.isfinite(a)]
+            t_ref = max(tl[i] for i in seen) if seen else t0
         self._last[station, axis] = (z, tl, t_ref)
         if self.adaptive_noise:
             self._learn_noise((station, axis), z, t0)
@@ -217,25 +243,69 @@ class PoseTracker:
                 est = _replace_flags(est, est.flags | TrackFlags.REINITIALISED)
             return est
 
-        flags = 0
-        self._last_dt = max(t_ref - self._hyps[0].t, 0.0)
         accepted_any, gated_any, rms = False, False, float("nan")
-        for h in self._hyps:
-            h.predict(t_ref, self.q_scale * self.q_acc, self.q_scale * self.q_ang)
-        # A sweep older than the state (free-running stations: another station's sweep, whose
-        # window closed later, came first) is measured where the motion model puts it back then.
-        t_state = self._hyps[0].t
-        if seen:
-            dts = [t - t_state for t in tl]
-            best = self._best_index()
-            results = [self._update_one(h, station, axis, zl, dts, seen) for h in self._hyps]
-            accepted_any, gated_any, rms = results[best]
+        if nat is not None:
+            # One call: the prediction and _update_one of every hypothesis, as below.
+            t_state, best, (accepted_any, gated_any, rms), nis = self._sweep_native(station, axis, zp, n, seen, t_ref)
             if accepted_any:
+                self._adapt(nis, None, None, None)
                 self.last_used[station] = t_ref
+        else:
+            self._last_dt = max(t_ref - self._hyps[0].t, 0.0)
+            for h in self._hyps:
+                h.predict(t_ref, self.q_scale * self.q_acc, self.q_scale * self.q_ang)
+            # A sweep older than the state (free-running stations: another station's sweep, whose
+            # window closed later, came first) is measured where the motion model puts it back then.
+            t_state = self._hyps[0].t
+            if seen:
+                best = self._best_index()
+                dts = [t - t_state for t in tl]
+                results = [self._update_one(h, station, axis, zl, dts, seen) for h in self._hyps]
+                accepted_any, gated_any, rms = results[best]
+                if accepted_any:
+                    self.last_used[station] = t_ref
+        return self._finish_sweep(station, axis, seen, t_ref, t_state, accepted_any, gated_any, rms)
+
+    def _update_native(self, axis, z, times, t0, station, n):
+        """update with a track and fixed noise, in one call to the C: the sweep's times, the prediction,
+        _update_one of every hypothesis and the pose of the best."""
+        ffi, lib = self._native.ffi, self._native.lib
+        hyps, ptrs, tu, out = self._hyps, self._hyp_ptrs, self._tune(), self._sweep_out
+        if len(hyps) > len(ptrs):
+            ptrs = self._hyp_ptrs = ffi.new("double *[]", 2 * len(hyps))
+        for k, h in enumerate(hyps):
+            ptrs[k] = h.ptr
+        pose = np.empty(lib.EKF_POSE_OUT_SIZE)
+        code = lib.ekf_tracker_update(ptrs, len(hyps), self._points_p, self._model_p[station, axis], axis,
+                                      ffi.from_buffer("double[]", np.ascontiguousarray(z)),
+                                      ffi.NULL if times is None else ffi.from_buffer("double[]", np.ascontiguousarray(times)),
+                                      n, t0, tu, out, ffi.from_buffer("double[]", pose))
+        self.q_scale, self.noise_var, self._last_dt = out[nh.SW_Q_SCALE], out[nh.SW_NOISE_VAR], out[nh.SW_LAST_DT]
+        if code:
+            nh.raise_for(code)
+        seen, t_ref = int(out[nh.SW_N_SEEN]), out[nh.SW_T_REF]
+        self._last[station, axis] = (z, None, t_ref)
+        accepted = False
+        if seen:
+            self._reported = int(out[nh.SW_BEST])   # as _best_index, which update calls only with angles
+            accepted = bool(out[nh.SW_ACCEPTED])
+            if accepted:
+                self._adapt(out[nh.SW_NIS], None, None, None)
+                self.last_used[station] = t_ref
+        single = len(hyps) == 1 and out[nh.SW_POSE_OK]
+        return self._finish_sweep(station, axis, seen, t_ref, out[nh.SW_T_STATE], accepted,
+                                  bool(out[nh.SW_GATED]), out[nh.SW_RMS] if accepted else math.nan,
+                                  pose if single else None)
+
+    def _finish_sweep(self, station, axis, seen, t_ref, t_state, accepted_any, gated_any, rms, pose=None):
+        """update's policy after the hypotheses' updates: flags, loss and restart, pruning, twins, the
+        estimate. ``pose``: the C's pose out of the one hypothesis, if it had just one."""
+        flags = 0
+        hyps = self._hyps
         if gated_any:
-            flags |= TrackFlags.GATED_OUTLIER
+            flags |= _GATED
         if not accepted_any:
-            flags |= TrackFlags.COASTING
+            flags |= _COASTING
             if seen:
                 self._rejected += 1
                 if self._rejected >= self.max_rejected:
@@ -251,6 +321,9 @@ class PoseTracker:
         self._prune()
         if axis == 1 and len(self.points) == 3 and len(self._hyps) < _MAX_HYPOTHESES:
             self._spawn_twins(station, t_ref)
+        if pose is not None and len(self._hyps) == 1 and self._hyps[0] is hyps[0]:
+            self._reported = 0
+            return self._pose_estimate(pose, max(t_ref, t_state), rms, flags)
         return self._estimate(max(t_ref, t_state), rms, flags)
 
     def update_crossing(self, station: int, axis: int, sensor: int, angle: float,
@@ -269,35 +342,43 @@ class PoseTracker:
         if not self._hyps:
             return None
         flags = 0
-        self._last_dt = max(t - self._hyps[0].t, 0.0)
-        for h in self._hyps:
-            h.predict(t, self.q_scale * self.q_acc, self.q_scale * self.q_ang)
-        t_state = self._hyps[0].t   # later than t: a crossing older than the state (see update)
-        zl = [math.nan] * n
-        zl[sensor] = angle
-        dts = [t - t_state] * n
-        best = self._best_index()
+        hyps = self._hyps
         # One angle cannot tell a reflection from the object starting to move: the second gated
         # crossing in a row opens the process noise (update's "most sensors off at once").
         escape = self._gated_crossings >= 1
         # The process noise follows the mean NIS of a whole sweep, as with update: one angle's χ²(1)
         # is too noisy a test, and the decay per update would run n times faster.
-        if (station, axis) != self._sweep_key or len(self._sweep_nis) >= n:
-            if self._sweep_nis:
-                self._adapt(sum(self._sweep_nis) / len(self._sweep_nis), None, None, None)
-            self._sweep_nis, self._sweep_key = [], (station, axis)
-            for h in self._hyps:   # a new sweep: a new draw of the rotor's common angle error
-                h.b, h.Pxb, h.Pbb = 0.0, np.zeros(12), self.common_share * self.noise_var
-        results = [self._update_crossing_one(h, station, axis, zl, dts, sensor, escape) for h in self._hyps]
+        new_sweep = (station, axis) != self._sweep_key or len(self._sweep_nis) >= n
+        pose = None
+        if self._native is not None:
+            accepted, gated, rms, t_state, pose = self._crossing_native(station, axis, sensor, angle, t, escape,
+                                                                        new_sweep)
+            results, best = [(accepted, gated, rms)], 0
+        else:
+            self._last_dt = max(t - self._hyps[0].t, 0.0)
+            for h in self._hyps:
+                h.predict(t, self.q_scale * self.q_acc, self.q_scale * self.q_ang)
+            t_state = self._hyps[0].t   # later than t: a crossing older than the state (see update)
+            zl = [math.nan] * n
+            zl[sensor] = angle
+            dts = [t - t_state] * n
+            best = self._best_index()
+            if new_sweep:
+                if self._sweep_nis:
+                    self._adapt(sum(self._sweep_nis) / len(self._sweep_nis), None, None, None)
+                self._sweep_nis, self._sweep_key = [], (station, axis)
+                for h in self._hyps:   # a new sweep: a new draw of the rotor's common angle error
+                    h.b, h.Pxb, h.Pbb = 0.0, np.zeros(12), self.common_share * self.noise_var
+            results = [self._update_crossing_one(h, station, axis, zl, dts, sensor, escape) for h in self._hyps]
         accepted, gated, rms = results[best]
         if gated:
-            flags |= TrackFlags.GATED_OUTLIER
+            flags |= _GATED
         if accepted:
             self.last_used[station] = t
             self._rejected = 0
             self._gated_crossings = 0
         else:
-            flags |= TrackFlags.COASTING
+            flags |= _COASTING
             self._gated_crossings += 1
             self._rejected += 1
             if self._rejected >= self.max_rejected * n:
@@ -310,7 +391,42 @@ class PoseTracker:
         self._prune()
         if axis == 1 and n == 3 and len(self._hyps) < _MAX_HYPOTHESES:
             self._spawn_twins(station, t)
+        if pose is not None and len(self._hyps) == 1 and self._hyps[0] is hyps[0]:
+            self._reported = 0
+            return self._pose_estimate(pose, max(t, t_state), rms, flags)
         return self._estimate(max(t, t_state), rms, flags)
+
+    def _crossing_native(self, station, axis, sensor, angle, t, escape, new_sweep):
+        """update_crossing's prediction, new-sweep reset and _update_crossing_one of every hypothesis in
+        one call to the C: (accepted, gated, rms) of the best, t_state, the pose buffer (None: not one
+        hypothesis, or no quaternion)."""
+        q_predict = self.q_scale      # the prediction runs before the new sweep's adaptation
+        pbb = -1.0                    # C: no new sweep
+        if new_sweep:
+            if self._sweep_nis:
+                self._adapt(sum(self._sweep_nis) / len(self._sweep_nis), None, None, None)
+            self._sweep_nis, self._sweep_key = [], (station, axis)
+            pbb = self.common_share * self.noise_var
+        ffi, lib = self._native.ffi, self._native.lib
+        hyps, ptrs, tu, out = self._hyps, self._hyp_ptrs, self._tune(), self._crossing_out
+        if len(hyps) > len(ptrs):
+            ptrs = self._hyp_ptrs = ffi.new("double *[]", 2 * len(hyps))
+        for k, h in enumerate(hyps):
+            ptrs[k] = h.ptr
+        tu[nh.TU_ESCAPE] = escape
+        pose = np.empty(lib.EKF_POSE_OUT_SIZE)
+        code = lib.ekf_tracker_crossing(ptrs, len(hyps), self._points_p, self._model_p[station, axis], axis, angle,
+                                        sensor, t, q_predict, pbb, tu, out, ffi.from_buffer("double[]", pose))
+        self.q_scale, self.noise_var, self._last_dt = out[nh.CR_Q_SCALE], out[nh.CR_NOISE_VAR], out[nh.CR_LAST_DT]
+        if code:
+            nh.raise_for(code)
+        self._reported = int(out[nh.CR_BEST])      # as _best_index
+        accepted = bool(out[nh.CR_ACCEPTED])
+        if accepted:
+            self._sweep_nis.append(out[nh.CR_D2])
+        single = len(hyps) == 1 and out[nh.CR_POSE_OK]
+        return (accepted, bool(out[nh.CR_GATED]), out[nh.CR_RMS] if accepted else math.nan, out[nh.CR_T_STATE],
+                pose if single else None)
 
     # -- internals ---------------------------------------------------------------------------
 
@@ -358,7 +474,7 @@ class PoseTracker:
         if abs(t_ref - t_other) > self.max_pair_gap_s:
             return None
         az, el = (self._last[station, 0][0], self._last[station, 1][0])
-        prev = self._initial if self._initial is not None else self._last_pose
+        prev = self._initial if self._initial is not None else self._previous_pose()
         pose = self.stations[station]
         moved = not pose.is_identity
         if moved and prev is not None:
@@ -394,7 +510,7 @@ class PoseTracker:
             P[6:9, 6:9] += np.eye(3) * (3.0 * gap) ** 2 + np.eye(3) * 1e-8
             P[3:6, 3:6] = np.eye(3) * 1.0 ** 2       # 1 m/s
             P[9:12, 9:12] = np.eye(3) * 3.0 ** 2     # 3 rad/s
-            self._hyps.append(Hypothesis(R_c, p_c, P, t_ref))
+            self._hyps.append(self._hypothesis(R_c, p_c, P, t_ref))
         self._reported = 0
         self._rejected = 0
         self.last_used = {station: t_ref}
@@ -505,6 +621,59 @@ class PoseTracker:
         post = innovation - float(Hr @ dx[:12]) - float(dx[12])
         return True, False, abs(post)
 
+    # -- the compiled kernels (host/native): the same updates as _update_one and _update_crossing_one --
+
+    def _setup_native(self, lib) -> None:
+        """Buffers the C reads: the sensor points, each (station, axis)'s model, scratch and outputs."""
+        ffi = lib.ffi
+        self._native = lib
+        self._points_c = np.ascontiguousarray(self.points, float)
+        self._points_p = ffi.from_buffer("double[]", self._points_c)
+        self._model_c = {(k, axis): nh.model_block(lib, (axis, self._models[k]), self._poses[k])
+                         for k in self.stations for axis in (0, 1)}
+        self._model_p = {key: ffi.from_buffer("double[]", m) for key, m in self._model_c.items()}
+        self._tl = ffi.new("double[]", len(self.points))
+        self._t_ref = ffi.new("double[1]")
+        self._tuning = ffi.new("double[]", lib.lib.EKF_TUNING_SIZE)
+        self._sweep_out = ffi.new("double[]", lib.lib.EKF_SWEEP_OUT_SIZE)
+        self._crossing_out = ffi.new("double[]", lib.lib.EKF_CROSSING_OUT_SIZE)
+        self._hyp_ptrs = ffi.new("double *[]", 8)
+        self._tuning[nh.TU_MAX_NOISE_VAR] = _MAX_NOISE_VAR
+
+    def _tune(self):
+        """The tracker's settings into the C's tuning block, as they are now (each call reads them)."""
+        tu = self._tuning
+        tu[nh.TU_NOISE_VAR], tu[nh.TU_Q_SCALE], tu[nh.TU_GATE2] = self.noise_var, self.q_scale, self.gate2
+        tu[nh.TU_Q_ACC], tu[nh.TU_Q_ANG], tu[nh.TU_COMMON] = self.q_acc, self.q_ang, self.common_share
+        tu[nh.TU_ADAPTIVE] = bool(self.adaptive_noise)
+        return tu
+
+    def _hypothesis(self, R, p, P, t):
+        """A new hypothesis: its state in the C's buffer when the native code runs."""
+        if self._native is not None:
+            return nh.NativeHypothesis(self._native, R, p, P, t)
+        return Hypothesis(R, p, P, t)
+
+    def _sweep_native(self, station, axis, zp, n, seen, t_ref):
+        """update's prediction and _update_one of every hypothesis in one call: (t_state, the best
+        hypothesis' index, its (accepted, gated, rms), its mean NIS)."""
+        hyps, ptrs, tu, out = self._hyps, self._hyp_ptrs, self._tune(), self._sweep_out
+        if len(hyps) > len(ptrs):
+            ptrs = self._hyp_ptrs = self._native.ffi.new("double *[]", 2 * len(hyps))
+        for k, h in enumerate(hyps):
+            ptrs[k] = h.ptr
+        code = self._native.lib.ekf_tracker_sweep(ptrs, len(hyps), self._points_p, self._model_p[station, axis],
+                                                  axis, zp, self._tl, n, seen, t_ref, tu, out)
+        self.q_scale, self.noise_var, self._last_dt = out[nh.SW_Q_SCALE], out[nh.SW_NOISE_VAR], out[nh.SW_LAST_DT]
+        if code:
+            nh.raise_for(code)
+        best = int(out[nh.SW_BEST])
+        if seen:
+            self._reported = best   # as _best_index, which update calls only with angles to use
+        accepted = bool(out[nh.SW_ACCEPTED])
+        return (out[nh.SW_T_STATE], best, (accepted, bool(out[nh.SW_GATED]), out[nh.SW_RMS] if accepted else math.nan),
+                out[nh.SW_NIS])
+
     def _gate(self, nu, HP, H):
         """Normalised squared innovations ν²/S_ii (list) and which pass the gate (list of bools)."""
         var, gate2 = self.noise_var, self.gate2
@@ -546,7 +715,7 @@ class PoseTracker:
             if len(self._hyps) >= _MAX_HYPOTHESES:
                 return
             R_c, p_c = (c.rotation, c.position) if pose.is_identity else pose.pose_to_room(c.rotation, c.position)
-            twin = Hypothesis(R_c, p_c, h.P.copy(), h.t)
+            twin = self._hypothesis(R_c, p_c, h.P.copy(), h.t)
             twin.v, twin.w, twin.score, twin.age = h.v, h.w, h.score, h.age
             if not any(_close(twin, k, _SPAWN_D2) for k in self._hyps):
                 self._hyps.append(twin)
@@ -582,19 +751,45 @@ class PoseTracker:
 
     def _estimate(self, t, rms, flags) -> PoseEstimate:
         h = self._hyps[self._best_index()]
+        if self._native is not None:
+            o = np.empty(self._native.lib.EKF_POSE_OUT_SIZE)
+            code = self._native.lib.ekf_pose_out(h.ptr, self._native.ffi.from_buffer("double[]", o))
+            if code:
+                nh.raise_for(code)
+            return self._pose_estimate(o, t, rms, flags)
         ambiguous = len(self._hyps) > 1
         if ambiguous:
-            flags |= TrackFlags.AMBIGUOUS
+            flags = int(flags) | _AMBIGUOUS
         R, p = np.array(h.R).reshape(3, 3), np.array(h.p)
         self._last_pose = (R, p)
         return PoseEstimate(t, p.copy(), R.copy(), quaternion_of(h.R), np.array(h.v),
                             np.array(h.w), h.pose_covariance(), rms, ambiguous, int(flags))
+
+    def _previous_pose(self):
+        """The last estimate's (R, p), None before the first."""
+        o = self._last_pose
+        if isinstance(o, np.ndarray):     # the C's pose buffer, its copy of (p, R)
+            return o[nh.PO_LAST_R:nh.PO_LAST_R + 9].reshape(3, 3), o[nh.PO_LAST_POS:nh.PO_LAST_R]
+        return o
+
+    def _pose_estimate(self, o, t, rms, flags) -> PoseEstimate:
+        """_estimate out of the buffer ekf_pose_out filled, each field a view of it (the same numbers)."""
+        ambiguous = len(self._hyps) > 1
+        if ambiguous:
+            flags = int(flags) | _AMBIGUOUS
+        self._last_pose = o     # (R, p) taken out of it when a restart asks (_previous_pose)
+        return PoseEstimate(t, o[nh.PO_POS:nh.PO_R], o[nh.PO_R:nh.PO_Q].reshape(3, 3), o[nh.PO_Q:nh.PO_VEL],
+                            o[nh.PO_VEL:nh.PO_OMEGA], o[nh.PO_OMEGA:nh.PO_COV],
+                            o[nh.PO_COV:nh.PO_LAST_POS].reshape(6, 6), rms, ambiguous, int(flags))
 
 
 def _close(a: Hypothesis, b: Hypothesis, limit: float | None = None) -> bool:
     """The two hypotheses are one: their whole states (pose and its rates) differ by a squared
     Mahalanobis distance, over both covariances, below ``limit`` (_MERGE_D2). The rates matter: where two P3P branches cross, the poses meet but the
     motions differ, and each hypothesis goes on along its own branch."""
+    if isinstance(a, nh.NativeHypothesis):
+        # the same test in C, on the two state buffers
+        return bool(a._lib.ekf_close(a.ptr, b.ptr, _MERGE_D2 if limit is None else limit))
     Rb = b.R
     d = np.array([a.p[0] - b.p[0], a.p[1] - b.p[1], a.p[2] - b.p[2],
                   a.v[0] - b.v[0], a.v[1] - b.v[1], a.v[2] - b.v[2]]

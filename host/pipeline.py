@@ -39,7 +39,7 @@ from protocol.session import HostSession
 
 from .config import HostConfig
 from .filter import PoseEstimate, PoseTracker, TrackFlags
-from .measurement import IDEAL, IDENTITY, Calibration, StationPose, angle_resolution, sweep_angles, sweep_times
+from .measurement import IDEAL, IDENTITY, Calibration, StationPose, angle_resolution, sweep_angles_times
 from .solvers import StationAngles, solve_pose, solve_pose_stations
 
 # A measured rotor period this far (relative) from the tracker's is another rotor speed: the tracker
@@ -224,6 +224,8 @@ class HostPipeline:
         self._reported: set[tuple] = set()
         self._recent_poses: collections.deque[float] = collections.deque()
         self._now = 0.0
+        self._first_arrival_s = math.inf
+        self._one_seen: dict[tuple[int, int], tuple[bool, ...]] = {}   # (sensors, sensor) -> PoseOutput.seen
         self.stations: dict[int, StationPose] = self.config.station_poses()
         self._one_station = list(self.stations) == [0] and self.stations[0].is_identity
 
@@ -322,6 +324,7 @@ class HostPipeline:
         dev = self.devices.get(device)
         if dev is None:
             dev = self.devices[device] = _Device(device, self._constellation_for(device), self._now)
+            self._first_arrival_s = min(self._first_arrival_s, self._now)   # of all devices: the pose rate's span
             for station in self.stations:
                 configured = self.config.station_calibration(station)
                 if configured is not None:
@@ -377,10 +380,14 @@ class HostPipeline:
                 self.stats.crossings += 1
             if dev.info is None:  # keep asking, also once the default clock is assumed: the real one matters
                 self._outgoing += self.session.request_info(dev.id, self._now)
-            if dev.ready:
-                self._timed(dev, msg, self._now, out)
-            else:
+            if not dev.ready:
                 self._hold(dev, msg)
+            elif type(msg) is Sweep:    # the per-sweep and per-pulse paths, without _timed's dispatch
+                self._sweep(dev, msg, self._now, out)
+            elif type(msg) is Crossing:
+                self._crossing(dev, msg, self._now, out)
+            else:
+                self._timed(dev, msg, self._now, out)
         elif isinstance(msg, DeviceInfo):
             self._device_info(dev, msg, out)
         elif isinstance(msg, Status):
@@ -528,18 +535,24 @@ class HostPipeline:
                             f"{constellation.name!r} has {constellation.size}: its sweeps are dropped; give a "
                             f"constellation with {len(sweep.pulses)} sensors (--constellation)")
             return
-        self._count_multiple(dev, sweep.base_station, [p.flags for p in sweep.pulses])
+        self._count_multiple(dev, sweep.base_station, [int(p.flags) for p in sweep.pulses])   # ints: IntFlag's & is slow
         if self._window_opens(dev, sweep.base_station, sweep.sync_tick, sweep.period_ticks):
             self._use_sweep(dev, sweep, arrival_s, out)
 
     def _count_multiple(self, dev: _Device, station: int, flags) -> None:
         """Warn once per station when most of its windows' pulses came with another (MULTIPLE): light that
         sweeps out of turn, which the board cannot tell from the station's own (a free-running station)."""
-        counts = dev.slots.setdefault(station, [0, 0])
+        counts = dev.slots.get(station)
+        if counts is None:
+            counts = dev.slots[station] = [0, 0]
+        seen = multiple = 0
         for f in flags:
-            if f & PulseFlags.SEEN:
-                counts[0] += 1
-                counts[1] += bool(f & PulseFlags.MULTIPLE)
+            if f & _SEEN:
+                seen += 1
+                if f & _MULTIPLE:
+                    multiple += 1
+        counts[0] += seen
+        counts[1] += multiple
         if counts[0] < FOREIGN_CHECK_PULSES:
             return
         share, counts[:] = counts[1] / counts[0], [0, 0]
@@ -582,7 +595,8 @@ class HostPipeline:
         if dev.tracker is not None and period and abs(period_ticks - period) > PERIOD_CHANGE * period:
             self._restart(dev, f"its rotor period changed from {period} to {period_ticks} ticks "
                                f"(the angle noise in radians follows it)")
-        self._ensure_tracker(dev, station, period_ticks)
+        if dev.tracker is None or station not in dev.periods:
+            self._ensure_tracker(dev, station, period_ticks)
         return True
 
     def _ensure_tracker(self, dev: _Device, station: int, period_ticks: int) -> None:
@@ -608,12 +622,11 @@ class HostPipeline:
     def _use_sweep(self, dev: _Device, sweep: Sweep, arrival_s: float, out: list[PoseOutput]) -> None:
         """One sweep to the tracker (its window's checks passed), and its pose to ``out``."""
         station = sweep.base_station
-        self._ensure_tracker(dev, station, sweep.period_ticks)
+        if dev.tracker is None or station not in dev.periods:
+            self._ensure_tracker(dev, station, sweep.period_ticks)
         tick_hz = dev.tick_hz
         try:
-            timing = self.config.timing
-            angles = sweep_angles(sweep, timing=timing)
-            times = sweep_times(sweep, tick_hz, timing=timing)
+            angles, times = sweep_angles_times(sweep, tick_hz, timing=self.config.timing)
             if self._one_station:
                 estimate = dev.tracker.update(sweep.axis, angles, sweep.sync_tick / tick_hz, times_s=times)
             else:
@@ -624,10 +637,14 @@ class HostPipeline:
             return
         self.stats.sweeps_used += 1
         if estimate is not None:
-            used = self._stations_used(dev, estimate, tick_hz)
+            if self._one_station:
+                used, calibrated = (0,), 0 in dev.calibrations    # _stations_used's, without the call
+            else:
+                used = self._stations_used(dev, estimate, tick_hz)
+                calibrated = all(k in dev.calibrations for k in used)
             out.append(PoseOutput(dev.id, estimate.time_s, arrival_s, sweep.seq, sweep.sweep_index,
-                                  sweep.axis, estimate, tuple(p.seen for p in sweep.pulses),
-                                  all(k in dev.calibrations for k in used), station, used))
+                                  sweep.axis, estimate, tuple([p.seen for p in sweep.pulses]),
+                                  calibrated, station, used))
             self.stats.poses += 1
             self.stats.last_residual = float(estimate.rms_residual)
 
@@ -685,10 +702,16 @@ class HostPipeline:
         self.stats.crossings_used += 1
         if estimate is None:    # the track was lost: the next windows' crossings are gathered again
             return
-        used = self._stations_used(dev, estimate, tick_hz)
+        if self._one_station:
+            used, calibrated = (0,), 0 in dev.calibrations    # _stations_used's, without the call
+        else:
+            used = self._stations_used(dev, estimate, tick_hz)
+            calibrated = all(k in dev.calibrations for k in used)
+        seen = self._one_seen.get((n, crossing.sensor))
+        if seen is None:    # per sensor: True for it alone (tuples: kept, not rebuilt per crossing)
+            seen = self._one_seen[n, crossing.sensor] = tuple(i == crossing.sensor for i in range(n))
         out.append(PoseOutput(dev.id, estimate.time_s, arrival_s, crossing.seq, start.sweep_index, crossing.axis,
-                              estimate, tuple(i == crossing.sensor for i in range(n)),
-                              all(k in dev.calibrations for k in used), station, used, crossing.sensor))
+                              estimate, seen, calibrated, station, used, crossing.sensor))
         self.stats.poses += 1
         self.stats.last_residual = float(estimate.rms_residual)
 
@@ -721,11 +744,12 @@ class HostPipeline:
 
     def _update_rate(self, out: list[PoseOutput]) -> None:
         recent = self._recent_poses
-        recent.extend(o.arrival_s for o in out)
+        if out:
+            recent.extend([o.arrival_s for o in out])
         while recent and recent[0] < self._now - POSE_RATE_WINDOW_S:
             recent.popleft()
         if self.stats.poses:
-            span = min(POSE_RATE_WINDOW_S, self._now - min(d.first_arrival_s for d in self.devices.values()))
+            span = min(POSE_RATE_WINDOW_S, self._now - self._first_arrival_s)
             self.stats.pose_rate_hz = len(recent) / span if span > 0 else 0.0
 
 
