@@ -8,16 +8,63 @@ order; nothing of the truth goes into the host.
 """
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass, field
-from typing import Sequence
+from typing import NamedTuple, Sequence
 
 from host.link import Chunk, SerialLink
-from host.pipeline import HostPipeline, PipelineStats
+from host.filter import PoseEstimate
+from host.pipeline import HostPipeline, PipelineStats, PoseOutput
 
 from .chain import Chain
 from .ports import PtyPort
 from .rig import Rig
+
+
+class CrossingTime(NamedTuple):
+    """What scoring needs of a crossing (emulator.Crossing's names): a tuple, cheap to send between processes."""
+
+    time_ps: int
+    object_id: int
+    station: int
+    axis: int
+    sensor: int
+
+
+class FrameTimes(NamedTuple):
+    """What scoring needs of a frame's trace (firmware_model.board.FrameTrace's names), as a tuple."""
+
+    seq: int
+    window_close_ps: int | None
+    queued_ps: int
+    last_byte_end_ps: int
+    delivered_ps: int
+
+
+def pack_outputs(outputs: list) -> list[tuple]:
+    """PoseOutputs as plain tuples of their fields (and their estimates'): unpickling a frozen dataclass
+    costs more than scoring it, so a worker sends these and the run rebuilds the same objects."""
+    return [(tuple(getattr(o, name) for name in _OUTPUT_FIELDS),
+             tuple(getattr(o.estimate, name) for name in _ESTIMATE_FIELDS)) for o in outputs]
+
+
+def unpack_outputs(packed: list[tuple]) -> list:
+    """The PoseOutputs of pack_outputs, field for field (every value as it was, no __init__ checks)."""
+    new, put, out = object.__new__, object.__setattr__, []
+    for values, estimate in packed:
+        est = new(PoseEstimate)
+        for name, value in zip(_ESTIMATE_FIELDS, estimate):
+            put(est, name, value)
+        o = new(PoseOutput)
+        for name, value in zip(_OUTPUT_FIELDS, values):
+            put(o, name, est if name == "estimate" else value)
+        out.append(o)
+    return out
+
+
+_OUTPUT_FIELDS = tuple(f.name for f in dataclasses.fields(PoseOutput))
+_ESTIMATE_FIELDS = tuple(f.name for f in dataclasses.fields(PoseEstimate))
 
 
 @dataclass
@@ -27,7 +74,7 @@ class HostChunk:
     arrival_ps: int         # emulated arrival time of the packet at the host
     data: bytes | None      # its bytes, when the run asked for them (byte listeners), else None
     host_s: float           # wall seconds the host pipeline took over it
-    outputs: list           # host.pipeline.PoseOutput
+    outputs: list           # host.pipeline.PoseOutput (compact blocks: pack_outputs' tuples)
     times_ps: list[int]     # each output's instant on the emulated clock (its board's tick, through its crystal)
 
 
@@ -36,7 +83,7 @@ class ObjectStep:
     """What one object's board and host did in one step."""
 
     index: int                     # the object's index in the rig (its object id)
-    frame_trace: list              # firmware_model.board.FrameTrace since the last step (traced boards)
+    frame_trace: list              # firmware_model.board.FrameTrace (or FrameTimes) since the last step (traced boards)
     chunks: list[HostChunk]
 
 
@@ -44,7 +91,7 @@ class ObjectStep:
 class BlockStep:
     """One step of a block: the world's crossings of its objects (ground truth), then each object's step."""
 
-    crossings: list                          # emulator.Crossing, time-ordered
+    crossings: list                          # emulator.Crossing (or CrossingTime), time-ordered
     objects: list[ObjectStep]
     stats: list[PipelineStats] = field(default_factory=list)   # each object's host counters after the step
     devices: list[tuple[int, ...]] = field(default_factory=list)  # each pipeline's device ids so far
@@ -54,11 +101,14 @@ class ObjectBlock:
     """Objects ``object_ids`` of ``rig``: their world, boards and host pipelines, in this process."""
 
     def __init__(self, rig: Rig, object_ids: Sequence[int] | None = None, *, trace: bool = False,
-                 keep_bytes: bool = False, pty: bool = False) -> None:
+                 keep_bytes: bool = False, pty: bool = False, compact: bool = False) -> None:
+        """``compact``: crossings and frame traces as CrossingTime and FrameTimes tuples (a block in a worker
+        process, whose steps are pickled), else the world's and boards' own objects."""
         ids = list(range(len(rig.world.objects)) if object_ids is None else object_ids)
         self.object_ids = ids
         self.trace = trace
         self.keep_bytes = keep_bytes
+        self.compact = compact
         self.chain = Chain.for_rig(rig, trace=trace, object_ids=object_ids)
         self.world, self.boards = self.chain.world, self.chain.boards
         # The host gets the rig's host section and the object's constellation (what a user tells
@@ -83,6 +133,9 @@ class ObjectBlock:
         objects = []
         for index, (board, pipeline) in enumerate(zip(self.boards, self.pipelines)):
             trace = board.take_frame_trace() if self.trace else []
+            if self.compact:
+                trace = [FrameTimes(f.seq, f.window_close_ps, f.queued_ps, f.last_byte_end_ps, f.delivered_ps)
+                         for f in trace]
             chunks = step.packets[index]
             if self.ptys:
                 chunks = self._through_pty(index, chunks, until_ps)
@@ -93,10 +146,14 @@ class ObjectBlock:
                 host_s = time.perf_counter() - start
                 times = [board.tick_to_ps(int(round(o.estimate.time_s * pipeline.devices[o.object_id].tick_hz)))
                          for o in outputs]
-                out.append(HostChunk(arrival_ps, data if self.keep_bytes else None, host_s, outputs, times))
+                out.append(HostChunk(arrival_ps, data if self.keep_bytes else None, host_s,
+                                     pack_outputs(outputs) if self.compact else outputs, times))
                 self._send(index, pipeline.outgoing(), arrival_ps)
             objects.append(ObjectStep(self.object_ids[index], trace, out))
-        return BlockStep(step.crossings, objects, [p.stats for p in self.pipelines],
+        crossings = step.crossings
+        if self.compact:
+            crossings = [CrossingTime(c.time_ps, c.object_id, c.station, c.axis, c.sensor) for c in crossings]
+        return BlockStep(crossings, objects, [p.stats for p in self.pipelines],
                          [tuple(p.devices) for p in self.pipelines])
 
     def _send(self, index: int, data: bytes, time_ps: int) -> None:

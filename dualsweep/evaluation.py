@@ -6,7 +6,7 @@ to emulated time through the board's own crystal (``Board.tick_to_ps``), as an i
 The truth is looked up in batches: `add_pose` returns its PoseRecord at once, but the record's truth
 fields (TRUTH_FIELDS) and the running error figures are filled in for every pose waiting, with one
 vectorised trajectory evaluation per object, when any waiting record's truth field is first read, when
-`last_error_m`, `latencies`, `stages` or `summary` is asked for, or when FLUSH_POSES are waiting (fewer
+`last_error_m`, `latencies`, `stages` or `summary` is asked for, or when FLUSH_POSES per object wait (fewer
 than SMALL_BATCH, as when a listener reads every step's records, are scored in scalar form, where
 numpy's per-call cost would outweigh vectorising). Every figure is the same to
 the bit as scoring each pose on its own (`score_one` keeps that straightforward path; the identity
@@ -28,7 +28,8 @@ from .running_stats import DecimatedSample, Quantiles
 
 KEEP_PAST_PS = 10 * 10**12  # crossings and frame traces older than this are never named by a new pose
 SMALL_BATCH = 8             # fewer poses than this are scored in scalar form
-FLUSH_POSES = 256           # poses waiting for their truth at most: amortises numpy's per-call cost, bounds memory
+FLUSH_POSES = 256           # poses per object waiting for their truth at most: amortises numpy's per-call cost
+                            # (one trajectory call per object per batch), bounds memory
 _ORIGIN = np.zeros(3)
 TRUTH_FIELDS = ("true_position", "true_quaternion", "position_error_m", "orientation_error_rad", "range_m")
 
@@ -258,7 +259,7 @@ class Evaluator:
         self.host_seconds.add(host_s)
         self.pose_count += 1
         self._ambiguous += record.ambiguous
-        if len(batch.records) >= FLUSH_POSES:
+        if len(batch.records) >= FLUSH_POSES * self.object_count:
             self._score_batch()
         return record
 

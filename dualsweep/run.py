@@ -17,7 +17,7 @@ import numpy as np
 from emulator import World
 from host.pipeline import HostPipeline, PipelineStats
 
-from .block import ObjectBlock
+from .block import ObjectBlock, unpack_outputs
 from .chain import steps
 from .evaluation import Evaluator, RunSummary
 from .pacer import RealTimePacer
@@ -73,6 +73,7 @@ class RigRun:
         self.byte_listeners: list[Callable[[int, int, bytes], None]] = []  # (object, arrival ps, bytes)
         self._block: ObjectBlock | None = None
         self._workers: ProcessBlocks | None = None
+        self._asked: int | None = None   # the step the workers were asked for ahead, not yet taken
         if workers > 1 and len(rig.world.objects) > 1:
             # every block's bytes come back only if someone listens to them: they are most of a step's data
             self._workers = ProcessBlocks(rig, workers, trace=self._traced, keep_bytes=True)
@@ -121,9 +122,19 @@ class RigRun:
         """Each object's host pipeline's device ids as of the last step."""
         return self._devices
 
-    def step(self, until_ps: int) -> list:
-        """Advance everything to ``until_ps``; returns the scored poses (PoseRecord) produced."""
-        blocks = self._workers.step(until_ps) if self._workers else [self._block.step(until_ps)]
+    def step(self, until_ps: int, next_ps: int | None = None) -> list:
+        """Advance everything to ``until_ps``; returns the scored poses (PoseRecord) produced. ``next_ps``:
+        the step after this one, if known, which workers start on while this one is scored."""
+        if self._workers is None:
+            blocks = [self._block.step(until_ps)]
+        else:
+            if self._asked != until_ps:
+                self._workers.send(until_ps)
+            blocks = self._workers.receive()
+            self._asked = None
+            if next_ps is not None and next_ps > until_ps:
+                self._workers.send(next_ps)
+                self._asked = next_ps
         self.now_ps = until_ps
         evaluator = self.evaluator
         if len(blocks) == 1:
@@ -140,8 +151,9 @@ class RigRun:
                 for chunk in obj.chunks:
                     for listener in self.byte_listeners:
                         listener(obj.index, chunk.arrival_ps, chunk.data)
-                    poses += chunk.outputs
-                    for out, t_ps in zip(chunk.outputs, chunk.times_ps):
+                    outputs = unpack_outputs(chunk.outputs) if self._workers else chunk.outputs
+                    poses += outputs
+                    for out, t_ps in zip(outputs, chunk.times_ps):
                         produced.append(evaluator.add_pose(out, chunk.arrival_ps, chunk.host_s, t_ps))
             first = block.objects[0].index if block.objects else 0
             self._stats[first:first + len(block.stats)] = block.stats
@@ -179,7 +191,8 @@ class RigRun:
         progress = Progress(duration_s=self.options.duration_s)
         next_report = 0.0
         for until_ps in steps(self, end_ps, STEP_PS, self.pacer, stop=stop):
-            self.step(until_ps)
+            # unpaced, the next step is known (steps' own rule), so workers can start it now
+            self.step(until_ps, None if self.pacer else min(until_ps + STEP_PS, end_ps))
             wall = time.perf_counter() - wall0
             if on_progress and (wall >= next_report or self.now_ps >= end_ps):
                 next_report = wall + 0.2

@@ -1,8 +1,9 @@
 """A rig's objects spread over worker processes: each process runs one ObjectBlock (dualsweep/block.py).
 
-Every step is sent to all workers before any answer is read, so the blocks run at once; the answers are
-taken in block order, and the blocks are contiguous runs of object ids, so the run sees the objects in
-the order one process would have given them. Same seed, same bytes and poses with any worker count.
+Every step is sent to all workers before any answer is read, so the blocks run at once, and a run that
+knows its next step asks for it before it scores this one, so the workers compute while the run's own
+process scores; the answers are taken in block order, and the blocks are contiguous runs of object ids,
+so the run sees the objects in the order one process would have given them. Same seed, same bytes and poses with any worker count.
 A worker that fails sends its exception back and the run raises it; a run that ends (or is
 interrupted) stops its workers.
 """
@@ -37,7 +38,7 @@ def _serve(conn, rig: Rig, object_ids: Sequence[int], trace: bool, keep_bytes: b
     # writes its summary), so a worker must not die under it
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     try:
-        block = ObjectBlock(rig, object_ids, trace=trace, keep_bytes=keep_bytes)
+        block = ObjectBlock(rig, object_ids, trace=trace, keep_bytes=keep_bytes, compact=True)
         conn.send(None)
         while True:
             kind, arg = conn.recv()
@@ -99,10 +100,13 @@ class ProcessBlocks:
         for conn in self._conns:
             conn.send((_START, None))
 
-    def step(self, until_ps: int) -> list[BlockStep]:
-        """Every block advanced to ``until_ps``, run at once; their steps in block order."""
+    def send(self, until_ps: int) -> None:
+        """Ask every block to advance to ``until_ps`` (they run at once; `receive` takes their steps)."""
         for conn in self._conns:
             conn.send((_STEP, until_ps))
+
+    def receive(self) -> list[BlockStep]:
+        """The steps asked for by the oldest unanswered `send`, in block order."""
         return [self._answer(conn) for conn in self._conns]
 
     def _answer(self, conn):

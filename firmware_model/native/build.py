@@ -1,14 +1,14 @@
 """The cffi builder (API mode, out of line) of firmware_model.native._board: the board engine (engine.c)
 and the firmware core (firmware/core/*.c) in one extension.
 
-setup.py lists it as "firmware_model/native/build.py:ffibuilder", so `pip install` compiles it; a failed
-build only warns and the pure-Python chip and firmware run. The core's buffers get the test harness's
+setup.py lists it as "firmware_model/native/build.py:ffibuilder", so `pip install` compiles it (a source
+checkout: `python setup.py build_ext --inplace`); a failed build only warns and the pure-Python chip and
+firmware run. The core's buffers get the test harness's
 sizes (tests/helpers/native_core.py LIMITS), big enough for every BoardConfig, so no configuration needs
 the Python fallback. Integer code only: no floating-point flags matter.
 """
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 from cffi import FFI
@@ -55,9 +55,9 @@ ffibuilder.cdef(CDEF)
 ffibuilder.set_source(
     "firmware_model.native._board",
     '#include "engine.h"',
-    # relative to the working directory: setuptools refuses absolute paths, and pip builds from the root
-    sources=[os.path.relpath(p) for p in [HERE / "engine.c", *sorted(CORE.glob("*.c"))]],
-    include_dirs=[os.path.relpath(HERE), os.path.relpath(CORE)],
+    # relative to the project root, where setuptools builds (it refuses absolute paths)
+    sources=[str(p.relative_to(ROOT)) for p in [HERE / "engine.c", *sorted(CORE.glob("*.c"))]],
+    include_dirs=[str(HERE.relative_to(ROOT)), str(CORE.relative_to(ROOT))],
     define_macros=[(k, f"{v}u") for k, v in LIMITS.items()],
     extra_compile_args=["-std=c11", "-O2"],
 )

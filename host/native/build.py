@@ -1,9 +1,9 @@
 """cffi builder (API mode, out of line) of host.native._ekf, the tracker's EKF algebra in C.
 
-setup.py lists it as "host/native/build.py:ffibuilder"; in a work tree build it in place with
-``python host/native/build.py``. -O2 -ffp-contract=off and no
--ffast-math: the C must round every operation as written (no fused multiply-add), so a given
-input gives the same bits on every build and run.
+setup.py lists it as "host/native/build.py:ffibuilder", so `pip install` compiles it (a source checkout:
+``python setup.py build_ext --inplace``). -O2 -ffp-contract=off and no -ffast-math: the C must round
+every operation as written (no fused multiply-add), so a given input gives the same bits on every
+build and run. Paths are relative to the project root, where setuptools builds.
 """
 from pathlib import Path
 
@@ -47,13 +47,3 @@ ffibuilder.set_source(
     extra_compile_args=["-O2", "-ffp-contract=off", "-fno-fast-math", "-std=c99"],
     libraries=["m"],
 )
-
-if __name__ == "__main__":
-    # In place, for a work tree (`pip install` builds it through setup.py instead): cffi names the
-    # sources from the project root, so it builds there; the generated C and objects are removed after.
-    import os
-
-    os.chdir(_ROOT)
-    ffibuilder.compile(tmpdir=str(_ROOT), verbose=False)
-    for leftover in ("_ekf.c", "_ekf.o", "ekf.o"):
-        (_HERE / leftover).unlink(missing_ok=True)
