@@ -26,8 +26,9 @@ HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 sys.path.insert(0, str(ROOT))
 
-# (objects, emulated seconds, worker processes): a few wall seconds each
-CASES = ((1, 10.0, 1), (10, 2.0, 1), (100, 1.0, 1), (100, 1.0, 2))
+# (objects, emulated seconds, worker processes): a few wall seconds each. 100 objects run 5 s: the world
+# computes its light a few revolutions ahead, which a 1 s run pays without the seconds that use it.
+CASES = ((1, 10.0, 1), (10, 5.0, 1), (100, 5.0, 1), (100, 5.0, 2))
 GOALS = {(1, 1): "≥ 200x", (100, 2): "≥ 1x"}
 PIPELINE_LINE = re.compile(r"^pipeline, filter\s+([\d,]+)\s", re.M)
 
