@@ -16,7 +16,7 @@ from protocol.config_reader import ConfigError
 from ..chain import Chain, steps
 from ..pacer import RealTimePacer
 from ..ports import BoardSerialPort, LinkError, PtyPort
-from ..rig import RigError, load_rig, with_board
+from ..rig import RigError, load_rig, with_board, with_object_count
 from . import cli_errors
 from .cli_errors import CommandError
 from .console import StopFlag
@@ -35,6 +35,8 @@ def register(subparsers) -> None:
     src.add_argument("--config", metavar="FILE", help="rig TOML file")
     src.add_argument("--preset", metavar="NAME", help="shipped preset (default: paper)")
     p.add_argument("--seed", type=cli_errors.seed, help="override the rig's seed")
+    p.add_argument("--objects", type=cli_errors.integer(1, 1000), default=None, metavar="K",
+                   help="emulate K objects (copies of the rig's objects, spread apart), a pty each")
     out = p.add_mutually_exclusive_group()
     out.add_argument("--pty", metavar="LINK", help="also make this symlink to the pseudo-terminal "
                      "(LINK0, LINK1, ... with several objects), e.g. /tmp/dualsweep0")
@@ -51,6 +53,8 @@ def run(args) -> int:
     """Handler of `dualsweep emulate`."""
     try:
         rig = load_rig(path=args.config, preset=None if args.config else (args.preset or "paper"), seed=args.seed)
+        if args.objects is not None:
+            rig = with_object_count(rig, args.objects)
         changes = {key: value for key, value in (("baud", args.baud), ("firmware", args.firmware))
                    if value is not None}
         if changes:
@@ -94,7 +98,7 @@ def run(args) -> int:
             port.close()
     dropped = sum(p.dropped for p in ports)
     print(f"stopped after {emulated / 1e12:.1f} emulated s; {dropped} bytes dropped while no host was reading; "
-          f"at most {pacer.max_lag_s * 1e3:.0f} ms behind real time", flush=True)
+          f"at most {pacer.max_lag_s * 1e3:.0f} ms behind real time, {pacer.lag_s * 1e3:.0f} ms at the end", flush=True)
     return 0
 
 

@@ -50,3 +50,25 @@ def test_emulate_refuses_a_bad_baud(capsys):
     from dualsweep.cli import main
     assert main(["emulate", "--preset", "ideal", "--baud", "2000000", "--duration", "0.1"]) == 2
     assert "baud = 2000000" in capsys.readouterr().err
+
+
+@pytest.mark.skipif(not hasattr(os, "openpty"), reason="needs pseudo-terminals")
+def test_emulate_objects_gives_each_its_own_device(tmp_path):
+    """--objects 3: three boards, LINK0..LINK2, each streaming with its own device id (0, 1, 2)."""
+    link = tmp_path / "obj"
+    proc = subprocess.Popen([sys.executable, "-m", "dualsweep", "emulate", "--preset", "ideal", "--objects", "3",
+                             "--pty", str(link), "--duration", "6"], stdout=subprocess.PIPE, text=True)
+    try:
+        lines = [proc.stdout.readline() for _ in range(4)]
+        assert [f"object {i} -> " in lines[i] and f"{link}{i}" in lines[i] for i in range(3)] == [True] * 3
+        assert "3 board(s)" in lines[3]
+        devices = []
+        for i in range(3):
+            with serial.Serial(f"{link}{i}", 115200, timeout=0.05) as port:
+                port.write(encode(GetInfo(seq=1)))
+                info = [m for m in read_until(port, Decoder(), DeviceInfo) if isinstance(m, DeviceInfo)]
+            devices.append(info[0].device if info else None)
+        assert devices == [0, 1, 2]
+    finally:
+        out = proc.communicate(timeout=30)[0]
+    assert proc.returncode == 0, out
