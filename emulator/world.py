@@ -13,8 +13,11 @@ station's are its own, and each goes into the first step whose end is past its o
 """
 from __future__ import annotations
 
+import dataclasses
 import math
+from collections import deque
 from dataclasses import dataclass
+from itertools import repeat
 from typing import Sequence
 
 import numpy as np
@@ -72,6 +75,7 @@ class EdgeColumns:
 
 _NO_EDGES = EdgeColumns(np.empty(0, np.int64), np.empty(0, np.int64), np.empty(0, np.int64), np.empty(0, bool))
 _CROSSING_FIELDS = ("time_ps", "object_id", "sensor", "axis", "angle_rad", "position", "lit", "station")
+_CROSSING_ROWS = ("time", "object", "sensor", "axis", "angle", "position", "lit", "station")   # their columns
 
 
 class _Object:
@@ -136,56 +140,70 @@ class _Station:
 
 
 class _Pending:
-    """Rows produced ahead of time (numpy columns), handed out in (time, object, sensor) order, as
-    columns or as objects (`make`: per-column lists -> one object per row), made as they are handed
-    out so they live no longer than their consumer keeps them. The rows are sorted once per batch of
-    new rows (a producer's chunk)."""
+    """Rows produced ahead of time (numpy columns, `fields` in order), handed out in (time, object,
+    sensor) order, as columns or as objects (`make`: the columns as lists -> one object per row), made
+    as they are handed out so they live no longer than their consumer keeps them. The rows are sorted
+    once per batch of new rows (a producer's chunk); a hand-out is then one search and a slice per
+    column, the fixed cost of every step."""
 
-    def __init__(self, make):
-        self.make = make
-        self.rows: dict | None = None
+    def __init__(self, fields: tuple, make):
+        self.fields, self.make = fields, make
+        self.columns: tuple | None = None   # sorted, as `fields`
         self.start = 0          # rows before this were handed out
+        self.next_time = None   # the first row's time not yet handed out (a Python int), None: no rows
         self.new: list[dict] = []
 
     def add(self, **columns) -> None:
         if len(columns["time"]):
             self.new.append(columns)
 
-    def pop_before(self, t: int) -> dict | None:
-        """The rows with time < t, sorted, as columns; None if there are none."""
+    def _sort_new(self) -> None:
+        parts = [tuple(c[k] for k in self.fields) for c in self.new]
+        if self.columns is not None and self.start < len(self.columns[0]):
+            parts.insert(0, tuple(c[self.start:] for c in self.columns))
+        columns = [np.concatenate(c) for c in zip(*parts)] if len(parts) > 1 else list(parts[0])
+        order = np.lexsort((columns[2], columns[1], columns[0]))   # time, object, sensor
+        self.columns, self.start, self.new = tuple(c[order] for c in columns), 0, []
+        self.next_time = int(self.columns[0][0])
+
+    def pop_before(self, t: int) -> tuple | None:
+        """The rows with time < t, sorted, as columns in `fields` order; None if there are none."""
         if self.new:
-            parts = ([{k: v[self.start:] for k, v in self.rows.items()}] if self.rows else []) + self.new
-            rows = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
-            order = np.lexsort((rows["sensor"], rows["object"], rows["time"]))
-            self.rows, self.start, self.new = {k: v[order] for k, v in rows.items()}, 0, []
-        if not self.rows:
+            self._sort_new()
+        if self.next_time is None or self.next_time >= t:
             return None
-        time = self.rows["time"]
-        if self.start >= len(time) or time[self.start] >= t:
-            return None
-        end = int(time.searchsorted(t))
-        out = {k: v[self.start:end] for k, v in self.rows.items()}
+        time = self.columns[0]
+        start, end = self.start, int(time.searchsorted(t))
         self.start = end
-        return out
+        self.next_time = int(time[end]) if end < len(time) else None
+        return tuple(c[start:end] for c in self.columns)
 
     def pop_objects_before(self, t: int) -> list:
         """The rows with time < t, sorted, as objects."""
         rows = self.pop_before(t)
         if rows is None:
             return []
-        return self.make({k: (v.tolist() if v.ndim == 1 else list(v)) for k, v in rows.items()})
+        return self.make(*(c.tolist() if c.ndim == 1 else list(c) for c in rows))
 
 
-def _make_edges(rows: dict) -> list[Edge]:
-    return list(map(Edge, rows["time"], rows["object"], rows["sensor"], rows["rising"]))
+_EDGE_FIELDS = ("time", "object", "sensor", "rising")
+# Each field's slot, set straight: a frozen dataclass's __init__ goes through object.__setattr__ per
+# field, which costs twice the rest of making an Edge (Edge stays the frozen dataclass consumers know).
+_EDGE_SETTERS = tuple(getattr(Edge, f.name).__set__ for f in dataclasses.fields(Edge))
 
 
-def _make_crossings(rows: dict) -> list[Crossing]:
+def _make_edges(*columns: list) -> list[Edge]:
+    edges = list(map(object.__new__, repeat(Edge, len(columns[0]))))
+    for set_field, column in zip(_EDGE_SETTERS, columns):
+        deque(map(set_field, edges, column), 0)   # consume: each call sets one edge's field
+    return edges
+
+
+def _make_crossings(*columns: list) -> list[Crossing]:
     # Filled in directly: a frozen dataclass's __init__ sets each field through object.__setattr__,
     # which costs more than the rest of the world per crossing. The same fields, in order.
     new, out = object.__new__, []
-    for values in zip(rows["time"], rows["object"], rows["sensor"], rows["axis"], rows["angle"], rows["position"],
-                      rows["lit"], rows["station"]):
+    for values in zip(*columns):
         crossing = new(Crossing)
         crossing.__dict__.update(zip(_CROSSING_FIELDS, values))
         out.append(crossing)
@@ -239,9 +257,12 @@ class World:
         self._wakes: dict[tuple, int] = {}
         # A free-running station produces each chunk this long before its origin: the front-end step
         # that takes it (the first whose end is past that origin) may start two station-0 chunks before.
+        # A step's earliest edge is at most GUARD_PS before its chunk's origin plus a pulse's width
+        # (a merged pulse carried over from the step before: well under a revolution).
+        self._ahead_ps = 2 * GUARD_PS + self.rotor_period_ps
         self._lead_ps = int((2 * REVS_PER_CHUNK + 2) * 1e12 / config.rotor_rate_hz * 1.05)
-        self._edges = _Pending(_make_edges)
-        self._crossings = _Pending(_make_crossings)
+        self._edges = _Pending(_EDGE_FIELDS, _make_edges)
+        self._crossings = _Pending(_CROSSING_ROWS, _make_crossings)
         self._taken: list[Crossing] = []
         self._until = 0
         self._next_wake = 0   # the earliest time a producer waits for (front ends follow producers)
@@ -283,7 +304,7 @@ class World:
         rows = self._edges.pop_before(self._until)
         if rows is None:
             return _NO_EDGES
-        return EdgeColumns(rows["time"], rows["object"], rows["sensor"], rows["rising"])
+        return EdgeColumns(*rows)
 
     def _run_to(self, until_ps: int) -> None:
         until_ps = int(until_ps)
@@ -326,10 +347,11 @@ class World:
     # ------------------------------------------------------------------------------- processes
 
     def _producer_schedule(self, st: _Station, who: tuple, c: int):
-        """Chunks 0 and 1 at once; chunk c at the start of chunk c - 1, so a chunk is always ready ahead
-        (a free-running station's: its origin minus the lead, so it is ready for its step)."""
+        """Chunk 0 at once; chunk c `_ahead_ps` before its origin, when its earliest edge is still
+        ahead (a free-running station's: its origin minus the lead, so it is ready for its step).
+        Producing no earlier than that keeps a short run from paying for light it never reaches."""
         if st.aligned:
-            start = self.timeline.chunk(c - 1).origin if c >= 2 else 0
+            start = max(self.timeline.chunk(c).origin - self._ahead_ps, 0) if c >= 1 else 0
         else:
             start = st.timeline.chunk(c - 1).next_origin - self._lead_ps if c >= 1 else 0
         self._wakes[who] = start
