@@ -270,9 +270,7 @@ class World:
             for axis in (0, 1):
                 self.env.process(self._rotor(st, axis))
             self.env.process(self._blinker(st))
-        for obj in self.objects:
-            for s in range(obj.constellation.size):
-                self.env.process(self._front_end(obj, s))
+        self.env.process(self._front_ends())
 
     @staticmethod
     def _build_stations(config: WorldConfig, seed: int) -> list[_Station]:
@@ -379,44 +377,83 @@ class World:
             self._deposit(st, ch, self._sync_chunk(st, ch))
             c += 1
 
-    def _front_end(self, obj: _Object, s: int):
-        rng = np.random.default_rng([self.seed, STREAM_FRONT_END, obj.object_id, s])
-        key = (obj.object_id, s)
-        pending = (np.empty(0), np.empty(0))
+    def _front_ends(self):
+        """Every sensor's front end, step by step (station 0's chunks): each sensor's noise comes from
+        its own stream in the order a front end of its own would draw it (its Gaussian pulses, then
+        its floods), and the comparator edges of all sensors' pulses are found in one batch."""
+        keys = [(obj.object_id, s) for obj in self.objects for s in range(obj.constellation.size)]
+        rngs = [np.random.default_rng([self.seed, STREAM_FRONT_END, o, s]) for o, s in keys]
+        key_object = np.array([o for o, _ in keys], np.int64)
+        key_sensor = np.array([s for _, s in keys], np.int64)
+        pending = [(np.empty(0), np.empty(0))] * len(keys)
         origin = None
         c = 0
         while True:
             yield self._ready_event(c)
             ch_origin, ch_end, _ = self._steps[c]
-            light = self._light[c].pop(key, None)
-            if not self._light[c]:
-                del self._light[c]
-            if origin is not None:
-                pending = (pending[0] + (origin - ch_origin), pending[1] + (origin - ch_origin))
+            chunk_light = self._light.pop(c, {})
+            shift = 0 if origin is None else origin - ch_origin
             origin = ch_origin
-            rises, falls = [pending[0]], [pending[1]]
-            if light is not None:
-                for tc, sigma, amp in light.gauss:
-                    z = rng.standard_normal((3, len(tc)))
-                    r, f, seen = frontend.gaussian_edges(tc, sigma, amp, self._v_hi, self._v_lo, self._noise, z)
-                    rises.append(r[seen]), falls.append(f[seen])
-                for t0, width, sigma, amp in light.rect:
-                    z = rng.standard_normal((3, len(t0)))
-                    r, f, seen = frontend.rect_edges(t0, width, sigma, amp, self._v_hi, self._v_lo, self._noise, z)
-                    rises.append(r[seen]), falls.append(f[seen])
-            rise, fall = frontend.merge(np.concatenate(rises), np.concatenate(falls))
+            gauss, gauss_z, rect, rect_z = [], [], [], []
+            spans = []   # per sensor: its entries in gauss and in rect, [start, end)
+            for key, rng in zip(keys, rngs):
+                light = chunk_light.get(key)
+                g0, r0 = len(gauss), len(rect)
+                if light is not None:
+                    for entry in light.gauss:
+                        gauss.append(entry)
+                        gauss_z.append(rng.standard_normal((3, len(entry[0]))))
+                    for entry in light.rect:
+                        rect.append(entry)
+                        rect_z.append(rng.standard_normal((3, len(entry[0]))))
+                spans.append((g0, len(gauss), r0, len(rect)))
+            g_rise, g_fall, g_at = self._seen_edges(frontend.gaussian_edges, gauss, gauss_z)
+            r_rise, r_fall, r_at = self._seen_edges(frontend.rect_edges, rect, rect_z)
             horizon = ch_end - GUARD_PS
-            final = fall < horizon
-            pending = (rise[~final], fall[~final])
-            rise = np.rint(rise[final]).astype(np.int64) + ch_origin
-            fall = np.rint(fall[final]).astype(np.int64) + ch_origin
-            started = rise >= 0  # the world starts at 0: a pulse already under way then is not seen
-            n = int(started.sum())
-            if n:
-                self._edges.add(time=np.concatenate([rise[started], fall[started]]),
-                                object=np.full(2 * n, obj.object_id), sensor=np.full(2 * n, s),
-                                rising=np.concatenate([np.ones(n, bool), np.zeros(n, bool)]))
+            rises, falls = [], []
+            for k, (g0, g1, r0, r1) in enumerate(spans):
+                p_rise, p_fall = pending[k]
+                if shift:
+                    p_rise, p_fall = p_rise + shift, p_fall + shift
+                rise, fall = frontend.merge(
+                    np.concatenate([p_rise, g_rise[g_at[g0]:g_at[g1]], r_rise[r_at[r0]:r_at[r1]]]),
+                    np.concatenate([p_fall, g_fall[g_at[g0]:g_at[g1]], r_fall[r_at[r0]:r_at[r1]]]))
+                final = fall < horizon
+                pending[k] = (rise[~final], fall[~final])
+                rises.append(rise[final]), falls.append(fall[final])
+            self._add_edges(rises, falls, ch_origin, key_object, key_sensor)
             c += 1
+
+    def _seen_edges(self, edges_of, entries: list, zs: list):
+        """Comparator edges (rise, fall) of every entry's pulses at once, only those seen, and where
+        each entry's start in them (entry i's are [at[i], at[i + 1]))."""
+        if not entries:
+            return np.empty(0), np.empty(0), np.zeros(1, np.int64)
+        columns = [np.concatenate(c) for c in zip(*entries)]
+        rise, fall, seen = edges_of(*columns, self._v_hi, self._v_lo, self._noise, np.concatenate(zs, axis=1))
+        at = np.zeros(len(entries) + 1, np.int64)
+        np.cumsum([np.count_nonzero(s) for s in np.split(seen, np.cumsum([len(e[0]) for e in entries])[:-1])],
+                  out=at[1:])
+        return rise[seen], fall[seen], at
+
+    def _add_edges(self, rises: list, falls: list, ch_origin: int, key_object, key_sensor) -> None:
+        """The final edges of one step, every sensor's rises then its falls, sensor by sensor (the
+        order the hand-out's stable sort keeps for ties)."""
+        counts = np.array([len(r) for r in rises])
+        if not counts.sum():
+            return
+        which = np.repeat(np.arange(len(rises)), counts)
+        rise = np.rint(np.concatenate(rises)).astype(np.int64) + ch_origin
+        fall = np.rint(np.concatenate(falls)).astype(np.int64) + ch_origin
+        started = rise >= 0  # the world starts at 0: a pulse already under way then is not seen
+        which, rise, fall = which[started], rise[started], fall[started]
+        n = len(which)
+        if not n:
+            return
+        order = np.argsort(np.concatenate([2 * which, 2 * which + 1]), kind="stable")
+        sensor_of = np.concatenate([which, which])[order]
+        self._edges.add(time=np.concatenate([rise, fall])[order], object=key_object[sensor_of],
+                        sensor=key_sensor[sensor_of], rising=np.concatenate([np.ones(n, bool), np.zeros(n, bool)])[order])
 
     def _ready_event(self, c: int) -> simpy.Event:
         if c not in self._ready:
@@ -470,9 +507,6 @@ class World:
                     chunk_origin, per_sensor = queue.pop(0)
                     self._add_light(chunk_light, {k: (v.gauss, v.rect) for k, v in per_sensor.items()},
                                     chunk_origin - origin)
-            for obj in self.objects:  # every sensor's front end takes its entry (possibly empty)
-                for s in range(obj.constellation.size):
-                    chunk_light.setdefault((obj.object_id, s), None)
             if not chunk_light:
                 del self._light[c]
             self._ready_event(c).succeed()
