@@ -235,6 +235,8 @@ class World:
         self.rotor_period_ps = round(1e12 / config.rotor_rate_hz)
         self.objects = [_Object(i, oc, seed, len(self.stations)) for i, oc in zip(object_ids, config.objects)]
         self._by_id = {obj.object_id: obj for obj in self.objects}
+        self._slices, self._col_object, self._col_sensor = self._columns()
+        self._orders: dict[int, np.ndarray] = {}
         fe = config.front_end
         self._gain = fe.transimpedance_ohm * fe.responsivity_a_w * fe.area_m2    # V per W/m^2
         self._v_hi, self._v_lo = fe.threshold_v + fe.hysteresis_v / 2, fe.threshold_v - fe.hysteresis_v / 2
@@ -528,87 +530,153 @@ class World:
             blocked |= optics.segment_blocked(start, b, centers, obj.body_radii)
         return blocked
 
-    def _solve_crossings(self, obj: _Object, st: _Station, axis: int, ch, center: np.ndarray, tilt: float):
-        """Rotor angles (K, S) where the fan plane meets each moving sensor: the root of n(a) . q(t(a)) = 0
-        (q in station st's frame, relative to the rotor's axis point `center`)."""
-        K, S = len(ch.period[axis]), obj.constellation.size
+    def _columns(self) -> tuple:
+        """The batched layout: every object's sensors side by side, object by object; per column its
+        object id and sensor, per object its columns' slice."""
+        sizes = [obj.constellation.size for obj in self.objects]
+        ends = np.cumsum(sizes, dtype=np.int64)
+        slices = [slice(int(e - n), int(e)) for e, n in zip(ends, sizes)]
+        col_object = np.repeat(np.array([obj.object_id for obj in self.objects], np.int64), sizes)
+        col_sensor = np.concatenate([np.arange(n, dtype=np.int64) for n in sizes]) if sizes else np.empty(0, np.int64)
+        return slices, col_object, col_sensor
+
+    def _object_major(self, K: int) -> np.ndarray:
+        """Flat indices of a (K, columns) array object by object, each object's (K, S) block row by
+        row: the order one object at a time would give its rows in."""
+        if K not in self._orders:
+            n = len(self._col_object)
+            rows = np.arange(K, dtype=np.int64)[:, None] * n
+            self._orders[K] = np.concatenate([(rows + np.arange(sl.start, sl.stop)).ravel() for sl in self._slices]
+                                             ) if self._slices else np.empty(0, np.int64)
+        return self._orders[K]
+
+    def _to_station_each(self, st: _Station, parts: list, direction: bool = False) -> np.ndarray:
+        """Room-frame arrays, one per object, in the station's frame side by side (axis 1): each object's
+        own product keeps the bits of one object at a time (a matrix product's rounding may follow
+        its shape)."""
+        if st.identity:
+            return np.concatenate(parts, axis=1)
+        return np.concatenate([st.to_station(v, direction) for v in parts], axis=1)
+
+    def _solve_crossings(self, st: _Station, axis: int, ch, center: np.ndarray, tilt: float):
+        """Rotor angles (K, columns) where the fan plane meets each moving sensor: the root of
+        n(a) . q(t(a)) = 0 (q in station st's frame, relative to the rotor's axis point `center`).
+        Every object iterates until its own sensors have converged, as it would alone."""
+        K = len(ch.period[axis])
         t_mid = ch.zero[axis][:-1] + ch.period[axis] / 2
-        pos, _, _, _ = obj.sensors_at((ch.origin + t_mid) * 1e-12)
-        angle = optics.plane_angle(st.to_station(pos) - center, axis, tilt)   # (K, S)
-        if obj.trajectory.is_static:  # where the plane meets a still sensor does not depend on when
-            return angle, np.ones((K, S), bool)
+        t_mid_s = (ch.origin + t_mid) * 1e-12
+        pos = self._to_station_each(st, [obj.sensors_at(t_mid_s)[0] for obj in self.objects])
+        angle = optics.plane_angle(pos - center, axis, tilt)   # (K, columns)
+        ok = np.ones(angle.shape, bool)
         # Fixed-point iteration a <- angle(q(t(a))); it contracts by r = (sensor's angular speed seen
         # from the rotor) / (rotor's), and Aitken's extrapolation a + step / (1 - r), with r measured
-        # from two successive steps, takes it to machine precision in three or four rounds.
-        ok = np.zeros((K, S), bool)
-        previous = np.zeros((K, S))
+        # from two successive steps, takes it to machine precision in three or four rounds. A still
+        # sensor's plane angle does not depend on when: its objects do not iterate.
+        active = [k for k, obj in enumerate(self.objects) if not obj.trajectory.is_static]
+        if not active:
+            return angle, ok
+        cols = np.concatenate([np.arange(self._slices[k].start, self._slices[k].stop) for k in active])
+        iterated = cols
+        a = angle[:, cols]
+        widths = [self._slices[k].stop - self._slices[k].start for k in active]
+        previous = np.zeros(a.shape)
+        step = None
         for _ in range(60):
-            pos = obj.positions_at_own_times((ch.origin + ch.time_of_angle(axis, angle)) * 1e-12)
-            new = optics.plane_angle(st.to_station(pos) - center, axis, tilt)
-            step = np.mod(new - angle + np.pi, 2 * np.pi) - np.pi
+            t_s = (ch.origin + ch.time_of_angle(axis, a)) * 1e-12
+            bounds = np.cumsum(widths)[:-1]
+            parts = np.split(t_s, bounds, axis=1)
+            pos = self._to_station_each(st, [self.objects[k].positions_at_own_times(ts) for k, ts in zip(active, parts)])
+            new = optics.plane_angle(pos - center, axis, tilt)
+            step = np.mod(new - a + np.pi, 2 * np.pi) - np.pi
             ratio = np.divide(step, previous, out=np.zeros_like(step), where=np.abs(previous) > 1e-11)
             ratio = np.where(np.abs(ratio) < 0.5, ratio, 0.0)
-            angle = angle + step / (1 - ratio)
+            a = a + step / (1 - ratio)
             previous = step
-            if np.all(np.abs(step) < 1e-12):  # 1e-12 rad of rotor turn is 0.01 ps at 15 Hz
-                ok[:] = True
-                break
+            small = np.abs(step) < 1e-12   # 1e-12 rad of rotor turn is 0.01 ps at 15 Hz
+            done = [bool(chunk.all()) for chunk in np.split(small, bounds, axis=1)]
+            if any(done):   # those objects have converged: their angles are final, all ok
+                done_cols = np.concatenate([np.full(w, d) for w, d in zip(widths, done)])
+                angle[:, cols[done_cols]] = a[:, done_cols]
+                keep = ~done_cols
+                cols, a, previous, step = cols[keep], a[:, keep], previous[:, keep], step[:, keep]
+                active = [k for k, d in zip(active, done) if not d]
+                widths = [w for w, d in zip(widths, done) if not d]
+                if not active:
+                    break
         else:
-            ok = np.abs(step) < 1e-9
-        ok &= (angle >= 0) & (angle < 2 * np.pi)
+            angle[:, cols] = a
+            ok[:, cols] = np.abs(step) < 1e-9
+        found = angle[:, iterated]   # a still sensor's angle is plane_angle's, in [0, 2 pi] as it is
+        ok[:, iterated] &= (found >= 0) & (found < 2 * np.pi)
         return angle, ok
 
     def _laser_chunk(self, st: _Station, axis: int, ch) -> dict:
+        """Every object's laser light and crossings for one rotor's chunk, all objects' sensors side by
+        side: elementwise maths gives each element the bits it has alone, products and the pose per
+        object."""
         rotor = st.config.azimuth_rotor if axis == 0 else st.config.elevation_rotor
         laser = self.config.laser
         imp = st.imp
         center, tilt = np.array(rotor.axis_offset_m), rotor.fan_tilt_rad
         center_room = st.to_room(center)
         out = {}
-        for obj in self.objects:
-            K, S = len(ch.period[axis]), obj.constellation.size
-            angle, ok = self._solve_crossings(obj, st, axis, ch, center, tilt)
-            t = ch.time_of_angle(axis, angle)                                   # (K, S) ps offsets
-            ok &= ch.lasers_on(t)       # time division: the laser is dark outside the station's turns
-            t_s = (ch.origin + t) * 1e-12
-            pos_room, nrm, rot, p = obj.sensors_at_own_times(t_s)
-            pos, nrm = st.to_station(pos_room), st.to_station(nrm, direction=True)
-            q = pos - center
-            r = np.linalg.norm(q, axis=-1)
-            cos_inc = -np.sum(nrm * q, -1) / r
-            in_fan = optics.fan_elevation(angle, q, axis) <= laser.fan_half_angle_rad
-            u = obj.laser_rng[st.slot][axis].random((4, K, S))   # drop, reflection, its delay, its gain: fixed draws
-            blocked = self._blocked(obj, pos_room, np.broadcast_to(center_room, pos.shape), rot, p)
-            lit = ok & in_fan & (cos_inc >= self._cos_fov) & ~blocked & (u[0] >= imp.drop_probability)
-            # How fast the fan's plane passes the (moving) sensor: ds/dt = -cos(tilt) (u . q) da/dt + n . v.
-            rate = ch.angle_rate(axis, angle)
-            speed = np.cos(tilt) * np.sum(optics.central_ray(angle, axis) * q, -1) * rate       # m/ps
-            if not obj.trajectory.is_static:
-                h = 1e-6  # a forward difference is plenty: n . v changes the width by < 1 %
-                p_plus = obj.positions_at_own_times(t_s + h)
-                vel = st.to_station(p_plus - pos_room, direction=True) / h * 1e-12             # m/ps
-                speed = speed - np.sum(optics.normal(angle, axis, tilt) * vel, -1)
-            w = optics.beam_radius(r, laser.waist_radius_m, laser.waist_distance_m, laser.divergence_rad)
-            sigma_light = w / (2 * np.maximum(np.abs(speed), 1e-30))                               # ps
-            sigma = np.hypot(sigma_light, self._sigma_amp_ps)
-            amp = (self._gain * optics.peak_irradiance(r, laser.power_w, laser.fan_half_angle_rad, w)
-                   * np.maximum(cos_inc, 0) * sigma_light / sigma)
-            n_ok = int(ok.sum())
-            self._crossings.add(time=ch.origin + np.rint(t[ok]).astype(np.int64), object=np.full(n_ok, obj.object_id),
-                                sensor=np.nonzero(ok)[1], axis=np.full(n_ok, axis),
-                                angle=self._true_angle(pos[ok], axis), position=pos_room[ok], lit=lit[ok],
-                                station=np.full(n_ok, st.config.station_id))
-            refl = lit & (u[1] < imp.reflection_probability)
-            lo, hi = imp.reflection_delay_s
-            delay = (lo + (hi - lo) * u[2]) * 1e12
-            glo, ghi = imp.reflection_gain
-            gain = glo + (ghi - glo) * u[3]
-            for s in range(S):
-                m, mr = lit[:, s], refl[:, s]
-                gauss = [(t[m, s], sigma[m, s], amp[m, s])]
-                if mr.any():
-                    gauss.append((t[mr, s] + delay[mr, s], sigma[mr, s], amp[mr, s] * gain[mr, s]))
-                out[(obj.object_id, s)] = (gauss, [])
+        if not self.objects:
+            return out
+        K = len(ch.period[axis])
+        angle, ok = self._solve_crossings(st, axis, ch, center, tilt)
+        t = ch.time_of_angle(axis, angle)                                   # (K, columns) ps offsets
+        ok &= ch.lasers_on(t)       # time division: the laser is dark outside the station's turns
+        t_s = (ch.origin + t) * 1e-12
+        each = [obj.sensors_at_own_times(t_s[:, sl]) for obj, sl in zip(self.objects, self._slices)]
+        pos_room = np.concatenate([e[0] for e in each], axis=1)
+        pos = self._to_station_each(st, [e[0] for e in each])
+        nrm = self._to_station_each(st, [e[1] for e in each], direction=True)
+        q = pos - center
+        r = np.linalg.norm(q, axis=-1)
+        cos_inc = -np.sum(nrm * q, -1) / r
+        in_fan = optics.fan_elevation(angle, q, axis) <= laser.fan_half_angle_rad
+        # drop, reflection, its delay, its gain: fixed draws, from each object's own stream
+        u = np.concatenate([obj.laser_rng[st.slot][axis].random((4, K, obj.constellation.size))
+                            for obj in self.objects], axis=2)
+        blocked = np.concatenate([self._blocked(obj, e[0], np.broadcast_to(center_room, e[0].shape), e[2], e[3])
+                                  for obj, e in zip(self.objects, each)], axis=1)
+        lit = ok & in_fan & (cos_inc >= self._cos_fov) & ~blocked & (u[0] >= imp.drop_probability)
+        # How fast the fan's plane passes the (moving) sensor: ds/dt = -cos(tilt) (u . q) da/dt + n . v.
+        rate = ch.angle_rate(axis, angle)
+        speed = np.cos(tilt) * np.sum(optics.central_ray(angle, axis) * q, -1) * rate       # m/ps
+        moving = [k for k, obj in enumerate(self.objects) if not obj.trajectory.is_static]
+        if moving:
+            h = 1e-6  # a forward difference is plenty: n . v changes the width by < 1 %
+            fan_normal = optics.normal(angle, axis, tilt)
+            for k in moving:
+                sl, obj = self._slices[k], self.objects[k]
+                p_plus = obj.positions_at_own_times(t_s[:, sl] + h)
+                vel = st.to_station(p_plus - each[k][0], direction=True) / h * 1e-12             # m/ps
+                speed[:, sl] = speed[:, sl] - np.sum(fan_normal[:, sl] * vel, -1)
+        w = optics.beam_radius(r, laser.waist_radius_m, laser.waist_distance_m, laser.divergence_rad)
+        sigma_light = w / (2 * np.maximum(np.abs(speed), 1e-30))                               # ps
+        sigma = np.hypot(sigma_light, self._sigma_amp_ps)
+        amp = (self._gain * optics.peak_irradiance(r, laser.power_w, laser.fan_half_angle_rad, w)
+               * np.maximum(cos_inc, 0) * sigma_light / sigma)
+        n_cols = len(self._col_object)
+        order = self._object_major(K)
+        idx = order[ok.ravel()[order]]
+        col = idx % n_cols
+        self._crossings.add(time=ch.origin + np.rint(t.ravel()[idx]).astype(np.int64), object=self._col_object[col],
+                            sensor=self._col_sensor[col], axis=np.full(len(idx), axis),
+                            angle=self._true_angle(pos.reshape(-1, 3)[idx], axis), position=pos_room.reshape(-1, 3)[idx],
+                            lit=lit.ravel()[idx], station=np.full(len(idx), st.config.station_id))
+        refl = lit & (u[1] < imp.reflection_probability)
+        lo, hi = imp.reflection_delay_s
+        delay = (lo + (hi - lo) * u[2]) * 1e12
+        glo, ghi = imp.reflection_gain
+        gain = glo + (ghi - glo) * u[3]
+        for j, (oid, s) in enumerate(zip(self._col_object.tolist(), self._col_sensor.tolist())):
+            m, mr = lit[:, j], refl[:, j]
+            gauss = [(t[m, j], sigma[m, j], amp[m, j])]
+            if mr.any():
+                gauss.append((t[mr, j] + delay[mr, j], sigma[mr, j], amp[mr, j] * gain[mr, j]))
+            out[(oid, s)] = (gauss, [])
         return out
 
     @staticmethod
