@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from bisect import bisect_left
 from collections import deque
 from dataclasses import dataclass
 from itertools import repeat
@@ -141,16 +142,20 @@ class _Station:
 
 class _Pending:
     """Rows produced ahead of time (numpy columns, `fields` in order), handed out in (time, object,
-    sensor) order, as columns or as objects (`make`: the columns as lists -> one object per row), made
-    as they are handed out so they live no longer than their consumer keeps them. The rows are sorted
-    once per batch of new rows (a producer's chunk); a hand-out is then one search and a slice per
-    column, the fixed cost of every step."""
+    sensor) order, as columns or as objects (`make`: the columns as lists -> one object per row). The
+    rows are sorted once per batch of new rows (a producer's chunk), and made into objects once per
+    batch when first asked for as objects; a hand-out is then one search and a slice, the fixed cost
+    of every step."""
 
     def __init__(self, fields: tuple, make):
         self.fields, self.make = fields, make
         self.columns: tuple | None = None   # sorted, as `fields`
         self.start = 0          # rows before this were handed out
         self.next_time = None   # the first row's time not yet handed out (a Python int), None: no rows
+        # The rows from made_from on as objects (and their times), made at the first hand-out as objects.
+        self.made: list | None = None
+        self.made_from = 0
+        self.times: list | None = None
         self.new: list[dict] = []
 
     def add(self, **columns) -> None:
@@ -164,26 +169,49 @@ class _Pending:
         columns = [np.concatenate(c) for c in zip(*parts)] if len(parts) > 1 else list(parts[0])
         order = np.lexsort((columns[2], columns[1], columns[0]))   # time, object, sensor
         self.columns, self.start, self.new = tuple(c[order] for c in columns), 0, []
+        self.made = self.times = None
         self.next_time = int(self.columns[0][0])
 
     def pop_before(self, t: int) -> tuple | None:
         """The rows with time < t, sorted, as columns in `fields` order; None if there are none."""
-        if self.new:
-            self._sort_new()
-        if self.next_time is None or self.next_time >= t:
+        end = self._end_before(t)
+        if end is None:
             return None
-        time = self.columns[0]
-        start, end = self.start, int(time.searchsorted(t))
-        self.start = end
-        self.next_time = int(time[end]) if end < len(time) else None
+        start, self.start = self.start, end
         return tuple(c[start:end] for c in self.columns)
 
     def pop_objects_before(self, t: int) -> list:
         """The rows with time < t, sorted, as objects."""
-        rows = self.pop_before(t)
-        if rows is None:
+        if self.new:
+            self._sort_new()
+        if self.made is None and self.columns is not None:
+            # Once per batch, from the first row not handed out: making a step's few objects at a
+            # time costs more in calls than in objects.
+            self.made = self.make(*(c[self.start:].tolist() if c.ndim == 1 else list(c[self.start:])
+                                    for c in self.columns))
+            self.made_from = self.start
+            self.times = self.columns[0][self.start:].tolist()
+        end = self._end_before(t)
+        if end is None:
             return []
-        return self.make(*(c.tolist() if c.ndim == 1 else list(c) for c in rows))
+        start, self.start = self.start, end
+        return self.made[start - self.made_from:end - self.made_from]
+
+    def _end_before(self, t: int) -> int | None:
+        """Where the rows with time >= t begin (moving on from `start`); None if no row is before t."""
+        if self.new:
+            self._sort_new()
+        if self.next_time is None or self.next_time >= t:
+            return None
+        if self.made is None:
+            time = self.columns[0]
+            end = int(time.searchsorted(t))
+            self.next_time = int(time[end]) if end < len(time) else None
+        else:
+            time, offset = self.times, self.made_from
+            end = bisect_left(time, t, self.start - offset) + offset
+            self.next_time = time[end - offset] if end - offset < len(time) else None
+        return end
 
 
 _EDGE_FIELDS = ("time", "object", "sensor", "rising")
