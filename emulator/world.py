@@ -582,9 +582,8 @@ class World:
         """Room-frame arrays, one per object, in the station's frame side by side (axis 1): each object's
         own product keeps the bits of one object at a time (a matrix product's rounding may follow
         its shape)."""
-        if st.identity:
-            return np.concatenate(parts, axis=1)
-        return np.concatenate([st.to_station(v, direction) for v in parts], axis=1)
+        parts = parts if st.identity else [st.to_station(v, direction) for v in parts]
+        return parts[0] if len(parts) == 1 else np.concatenate(parts, axis=1)
 
     def _solve_crossings(self, st: _Station, axis: int, ch, center: np.ndarray, tilt: float):
         """Rotor angles (K, columns) where the fan plane meets each moving sensor: the root of
@@ -612,7 +611,7 @@ class World:
         for _ in range(60):
             t_s = (ch.origin + ch.time_of_angle(axis, a)) * 1e-12
             bounds = np.cumsum(widths)[:-1]
-            parts = np.split(t_s, bounds, axis=1)
+            parts = np.split(t_s, bounds, axis=1) if len(active) > 1 else [t_s]
             pos = self._to_station_each(st, [self.objects[k].positions_at_own_times(ts) for k, ts in zip(active, parts)])
             new = optics.plane_angle(pos - center, axis, tilt)
             step = np.mod(new - a + np.pi, 2 * np.pi) - np.pi
@@ -621,7 +620,8 @@ class World:
             a = a + step / (1 - ratio)
             previous = step
             small = np.abs(step) < 1e-12   # 1e-12 rad of rotor turn is 0.01 ps at 15 Hz
-            done = [bool(chunk.all()) for chunk in np.split(small, bounds, axis=1)]
+            done = ([bool(chunk.all()) for chunk in np.split(small, bounds, axis=1)] if len(active) > 1
+                    else [bool(small.all())])
             if any(done):   # those objects have converged: their angles are final, all ok
                 done_cols = np.concatenate([np.full(w, d) for w, d in zip(widths, done)])
                 angle[:, cols[done_cols]] = a[:, done_cols]
