@@ -143,18 +143,18 @@ class _Station:
 class _Pending:
     """Rows produced ahead of time (numpy columns, `fields` in order), handed out in (time, object,
     sensor) order, as columns or as objects (`make`: the columns as lists -> one object per row). The
-    rows are sorted once per batch of new rows (a producer's chunk), and made into objects once per
-    batch when first asked for as objects; a hand-out is then one search and a slice, the fixed cost
-    of every step."""
+    rows are sorted once per batch of new rows (a producer's chunk) and made into objects a block at a
+    time when asked for as objects; a hand-out is then one search and a slice, the fixed cost of every
+    step."""
 
     def __init__(self, fields: tuple, make):
         self.fields, self.make = fields, make
         self.columns: tuple | None = None   # sorted, as `fields`
         self.start = 0          # rows before this were handed out
         self.next_time = None   # the first row's time not yet handed out (a Python int), None: no rows
-        # The rows from made_from on as objects (and their times), made at the first hand-out as objects.
-        self.made: list | None = None
-        self.made_from = 0
+        # Rows [made_from, made_to) as objects, and every row's time as a list (for hand-outs as objects).
+        self.made: list = []
+        self.made_from = self.made_to = 0
         self.times: list | None = None
         self.new: list[dict] = []
 
@@ -169,7 +169,7 @@ class _Pending:
         columns = [np.concatenate(c) for c in zip(*parts)] if len(parts) > 1 else list(parts[0])
         order = np.lexsort((columns[2], columns[1], columns[0]))   # time, object, sensor
         self.columns, self.start, self.new = tuple(c[order] for c in columns), 0, []
-        self.made = self.times = None
+        self.made, self.made_from, self.made_to, self.times = [], 0, 0, None
         self.next_time = int(self.columns[0][0])
 
     def pop_before(self, t: int) -> tuple | None:
@@ -184,17 +184,19 @@ class _Pending:
         """The rows with time < t, sorted, as objects."""
         if self.new:
             self._sort_new()
-        if self.made is None and self.columns is not None:
-            # Once per batch, from the first row not handed out: making a step's few objects at a
-            # time costs more in calls than in objects.
-            self.made = self.make(*(c[self.start:].tolist() if c.ndim == 1 else list(c[self.start:])
-                                    for c in self.columns))
-            self.made_from = self.start
-            self.times = self.columns[0][self.start:].tolist()
+        if self.times is None and self.columns is not None:
+            self.times = self.columns[0].tolist()   # once per batch: a list search costs less than numpy's
         end = self._end_before(t)
         if end is None:
             return []
         start, self.start = self.start, end
+        if end > self.made_to or start < self.made_from:
+            # A block of objects at a time: per step, a few objects cost more in calls than in making;
+            # made far ahead, they would sit through the garbage collector's passes.
+            stop = min(max(end, start + _MADE_BLOCK), len(self.times))
+            self.made = self.make(*(c[start:stop].tolist() if c.ndim == 1 else list(c[start:stop])
+                                    for c in self.columns))
+            self.made_from, self.made_to = start, stop
         return self.made[start - self.made_from:end - self.made_from]
 
     def _end_before(self, t: int) -> int | None:
@@ -203,17 +205,19 @@ class _Pending:
             self._sort_new()
         if self.next_time is None or self.next_time >= t:
             return None
-        if self.made is None:
+        if self.times is None:
             time = self.columns[0]
             end = int(time.searchsorted(t))
             self.next_time = int(time[end]) if end < len(time) else None
         else:
-            time, offset = self.times, self.made_from
-            end = bisect_left(time, t, self.start - offset) + offset
-            self.next_time = time[end - offset] if end - offset < len(time) else None
+            time = self.times
+            end = bisect_left(time, t, self.start)
+            self.next_time = time[end] if end < len(time) else None
         return end
 
 
+# Objects made at once when handed out as objects (see _Pending.pop_objects_before).
+_MADE_BLOCK = 512
 _EDGE_FIELDS = ("time", "object", "sensor", "rising")
 # Each field's slot, set straight: a frozen dataclass's __init__ goes through object.__setattr__ per
 # field, which costs twice the rest of making an Edge (Edge stays the frozen dataclass consumers know).
