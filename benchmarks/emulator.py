@@ -3,8 +3,9 @@
     python benchmarks/emulator.py
 
 One object with 4 sensors at 15 Hz (static and moving), then 1, 10 and 100 moving objects, so the
-cost per object x sensor shows, and the first moving case again taking the edges as numpy columns
-(what an Edge object per edge costs). Medians of several runs; `rows()` for benchmarks/run.py. Time is
+cost per object x sensor shows, 100 objects over a short run (5 s: the light made ahead of time
+counts), and the first moving case again taking the edges as numpy columns (what an Edge object per
+edge costs). Medians of several runs; `rows()` for benchmarks/run.py. Time is
 the process's CPU time (the machine is shared; wall time under contention says little), advancing
 in 10 ms steps as a consumer would.
 """
@@ -56,6 +57,7 @@ CASES = [  # (label, preset, objects, moving, emulated seconds, edges as columns
     ("1 object, 4 sensors, moving, paper", "paper", 1, True, 120.0, False),
     ("10 objects, moving, paper", "paper", 10, True, 60.0, False),
     ("100 objects, moving, paper", "paper", 100, True, 30.0, False),
+    ("100 objects, moving, paper, 5 s run", "paper", 100, True, 5.0, False),
     ("1 object, moving, paper, edge columns", "paper", 1, True, 120.0, True),
 ]
 
