@@ -2,9 +2,15 @@
 
 Time is integer picoseconds (env.now). The world does not depend on anything downstream, so each
 producer (one process per rotor and one per blinker, for every base station) computes the light of a
-whole chunk of revolutions ahead, vectorised with numpy; each sensor's front-end process turns the
-light of all stations into comparator edges. `advance(until_ps)` runs the environment and hands out
-the edges before until_ps, exact and in order.
+whole chunk of revolutions shortly before it starts, vectorised with numpy over every object's
+sensors at once; one front-end process turns the light of all stations into every sensor's
+comparator edges. `advance(until_ps)` runs the environment and hands out the edges before until_ps,
+exact and in order.
+
+Bit identity: batching objects and sensors changes no edge or crossing. Elementwise numpy maths gives
+each element the same bits whatever its neighbours, so only what is not elementwise stays per object
+and per shape: trajectories' poses, frame changes (matrix products), the crossing solver's stopping
+rule (each object's own), random draws (each object's and sensor's own stream, in the same order).
 
 Frames: trajectories, occluders, crossings' positions and `pose_at` are in the room frame; each
 station's optics work in its own frame (sensor positions and normals are taken into it). The front
@@ -734,21 +740,27 @@ class World:
         starts, widths = np.concatenate(starts), np.concatenate(widths)
         mid = starts + widths / 2
         out = {}
-        for obj in self.objects:
-            pos_room, nrm, rot, p = obj.sensors_at((ch.origin + mid) * 1e-12)   # (M, S, 3)
-            pos, nrm = st.to_station(pos_room), st.to_station(nrm, direction=True)
-            d = pos - led
-            r = np.linalg.norm(d, axis=-1)
-            cos_led = d[..., 1] / r
-            pattern = np.where(cos_led > 0, np.maximum(cos_led, 0) ** m_exp, 0.0)
-            cos_inc = -np.sum(nrm * d, -1) / r
-            blocked = self._blocked(obj, pos_room, np.broadcast_to(led_room, pos.shape), rot[:, None], p[:, None])
-            u = obj.sync_rng[st.slot].random(r.shape)
-            lit = (cos_inc >= self._cos_fov) & ~blocked & (u >= imp.sync_drop_probability) & (pattern > 0)
-            amp = self._gain * bl.radiant_intensity_w_sr * pattern / r ** 2 * np.maximum(cos_inc, 0)
-            for s in range(obj.constellation.size):
-                m = lit[:, s]
-                out[(obj.object_id, s)] = ([], [(starts[m], widths[m], np.full(m.sum(), sigma), amp[m, s])])
+        if not self.objects:
+            return out
+        # Every object's sensors side by side (M, columns); poses, frames and draws per object.
+        t_s = (ch.origin + mid) * 1e-12
+        each = [obj.sensors_at(t_s) for obj in self.objects]     # (M, S, 3) each
+        pos = self._to_station_each(st, [e[0] for e in each])
+        nrm = self._to_station_each(st, [e[1] for e in each], direction=True)
+        d = pos - led
+        r = np.linalg.norm(d, axis=-1)
+        cos_led = d[..., 1] / r
+        pattern = np.where(cos_led > 0, np.maximum(cos_led, 0) ** m_exp, 0.0)
+        cos_inc = -np.sum(nrm * d, -1) / r
+        blocked = [self._blocked(obj, e[0], np.broadcast_to(led_room, e[0].shape), e[2][:, None], e[3][:, None])
+                   for obj, e in zip(self.objects, each)]
+        u = [obj.sync_rng[st.slot].random(e[0].shape[:-1]) for obj, e in zip(self.objects, each)]
+        blocked, u = (blocked[0], u[0]) if len(u) == 1 else (np.concatenate(blocked, 1), np.concatenate(u, 1))
+        lit = (cos_inc >= self._cos_fov) & ~blocked & (u >= imp.sync_drop_probability) & (pattern > 0)
+        amp = self._gain * bl.radiant_intensity_w_sr * pattern / r ** 2 * np.maximum(cos_inc, 0)
+        for j, key in enumerate(zip(self._col_object.tolist(), self._col_sensor.tolist())):
+            m = lit[:, j]
+            out[key] = ([], [(starts[m], widths[m], np.full(m.sum(), sigma), amp[m, j])])
         return out
 
     def _collect_crossings(self) -> None:
