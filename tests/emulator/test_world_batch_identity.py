@@ -140,3 +140,10 @@ def test_time_only_moves_forward():
     with pytest.raises(ValueError, match="time only moves forward"):
         world.advance(10**12 - 1)
     assert world.advance(10**12) == [] and len(world.advance_columns(10**12).time_ps) == 0
+
+
+def test_a_world_of_no_objects_runs_and_gives_nothing():
+    cfg = dataclasses.replace(_mixed_rig("two-stations"), objects=())
+    world = World(cfg, 1)
+    assert world.advance(END_PS) == [] and world.take_crossings() == []
+    assert len(world.advance_columns(2 * END_PS).time_ps) == 0
