@@ -10,6 +10,8 @@ import time
 from dataclasses import dataclass
 from typing import Callable, Iterator, Sequence
 
+import numpy as np
+
 from emulator import World
 from firmware_model import Board
 
@@ -21,7 +23,8 @@ class Step:
     """What one advance produced: the world's edges and crossings, and each board's USB packets."""
 
     until_ps: int
-    edges: list        # emulator.Edge, time-ordered, every object
+    edges: object      # the world's edges, time-ordered, every object: emulator.Edge objects for a chain
+                       # without boards (what `dualsweep edges` writes), else emulator.EdgeColumns
     crossings: list    # emulator.Crossing (ground truth) since the last step
     packets: list      # per board: [(arrival ps at the host, bytes)]
 
@@ -34,7 +37,9 @@ class Chain:
         self.boards = list(boards)
         self.now_ps = 0
         # board i is the world's object i, whose id may be any (a world of some of a rig's objects)
-        self._slot = {obj.object_id: i for i, obj in enumerate(world.objects)}
+        ids = [obj.object_id for obj in world.objects]
+        self._slot_of = np.zeros(max(ids, default=0) + 1, np.int64)
+        self._slot_of[ids] = np.arange(len(ids))
 
     @classmethod
     def for_rig(cls, rig, board_config=None, *, trace: bool = False, object_ids=None) -> Chain:
@@ -50,15 +55,22 @@ class Chain:
 
     def advance(self, until_ps: int) -> Step:
         """Run world and boards to ``until_ps``; every board gets its own object's edges."""
-        edges = self.world.advance(until_ps)
-        per_object: list[list] = [[] for _ in self.boards]
-        if self.boards:
-            slot = self._slot
-            for edge in edges:
-                per_object[slot[edge.object_id]].append(edge)
-        packets = [board.advance(until_ps, mine) for board, mine in zip(self.boards, per_object)]
+        if not self.boards:  # the edges are the product (`dualsweep edges`): as Edge objects
+            self.now_ps = until_ps
+            return Step(until_ps, self.world.advance(until_ps), self.world.take_crossings(), [])
+        # boards take the edges as columns: an Edge object per edge would cost more than the board
+        cols = self.world.advance_columns(until_ps)
+        if len(self.boards) == 1:
+            parts = [(cols.time_ps, cols.sensor, cols.rising)]
+        else:  # each board its object's rows, in time order (a stable sort by board)
+            slots = self._slot_of[cols.object_id]
+            order = np.argsort(slots, kind="stable")
+            cuts = np.cumsum(np.bincount(slots, minlength=len(self.boards)))[:-1]
+            parts = zip(*(np.split(column[order], cuts) for column in (cols.time_ps, cols.sensor, cols.rising)))
+        packets = [board.advance_columns(until_ps, t.tolist(), s.tolist(), r.tolist())
+                   for board, (t, s, r) in zip(self.boards, parts)]
         self.now_ps = until_ps
-        return Step(until_ps, edges, self.world.take_crossings(), packets)
+        return Step(until_ps, cols, self.world.take_crossings(), packets)
 
     def write(self, index: int, time_ps: int, data: bytes) -> None:
         """Host-to-board bytes for board ``index``, sent at emulated ``time_ps``."""

@@ -143,21 +143,27 @@ class Board:
     def advance(self, until_ps: int, edges: Sequence) -> list[tuple[int, bytes]]:
         """Run the board to ``until_ps`` on this object's edges in [previous until, until_ps), time-ordered;
         return the USB packets (arrival ps at the host, data) that reach the host before until_ps."""
+        return self.advance_columns(until_ps, [e.time_ps for e in edges], [e.sensor for e in edges],
+                                    [e.rising for e in edges])
+
+    def advance_columns(self, until_ps: int, times_ps: list[int], sensors: list[int],
+                        rising: list[bool]) -> list[tuple[int, bytes]]:
+        """advance() with the edges as three lists of one length (their time in ps, sensor and level): what
+        a world's edge columns give (emulator.World.advance_columns), without an Edge object each."""
         if until_ps < self.now_ps:
             raise ValueError(f"advance(until_ps={until_ps}): time only moves forward (now {self.now_ps})")
-        if self.engine is not None:
-            return self._advance_native(until_ps, edges)
-        crystal, chip = self.crystal, self.chip
-        if edges:
-            times = [e.time_ps for e in edges]
-            sensors = [e.sensor for e in edges]
-            if not (self.now_ps <= times[0] and times[-1] < until_ps and all(map(le, times, times[1:]))):
-                self._bad_time(times, until_ps)
+        if times_ps:
+            if not (self.now_ps <= times_ps[0] and times_ps[-1] < until_ps and all(map(le, times_ps, times_ps[1:]))):
+                self._bad_time(times_ps, until_ps)
             if not (0 <= min(sensors) and max(sensors) < self.sensor_count):
-                self._bad_sensor(edges)
+                bad = next(s for s in sensors if not 0 <= s < self.sensor_count)
+                raise ValueError(f"edge of sensor {bad}: this board has {self.sensor_count} sensors")
+        if self.engine is not None:
+            return self._advance_native(until_ps, times_ps, sensors, rising)
+        crystal, chip = self.crystal, self.chip
+        if times_ps:
             # sampled at the next PCLK edge
-            chip.pin_changes(sensors, [c + 1 for c in crystal.cycles_at(times)],
-                             [1 if e.rising else 0 for e in edges])
+            chip.pin_changes(sensors, [c + 1 for c in crystal.cycles_at(times_ps)], [1 if r else 0 for r in rising])
         chip.run(crystal.cycle_at(until_ps - 1) + 1 if until_ps > 0 else 0)
         self.now_ps = until_ps
         bridge = self.bridge
@@ -178,18 +184,11 @@ class Board:
             self._trace_delivered(packets)
         return packets
 
-    def _advance_native(self, until_ps: int, edges: Sequence) -> list[tuple[int, bytes]]:
+    def _advance_native(self, until_ps: int, times_ps: list[int], sensors: list[int],
+                        rising: list[bool]) -> list[tuple[int, bytes]]:
         """advance() in the native engine: chip, UART line, bridge and trace in one call."""
-        if edges:
-            times = [e.time_ps for e in edges]
-            codes = [e.sensor * 2 + (1 if e.rising else 0) for e in edges]  # sensor and level in one word
-            if not (self.now_ps <= times[0] and times[-1] < until_ps and all(map(le, times, times[1:]))):
-                self._bad_time(times, until_ps)
-            if not (0 <= min(codes) and max(codes) < 2 * self.sensor_count):  # code >= 0 iff sensor >= 0
-                self._bad_sensor(edges)
-        else:
-            times = codes = ()
-        packets, done = self.engine.advance(times, codes, until_ps)
+        codes = [s * 2 + (1 if r else 0) for s, r in zip(sensors, rising)]  # sensor and level in one word
+        packets, done = self.engine.advance(times_ps, codes, until_ps)
         self.now_ps = until_ps
         if self._done is not None and done:
             tick_ps = self.tick_to_ps
@@ -200,10 +199,6 @@ class Board:
     def _bad_time(self, times: list[int], until_ps: int) -> None:
         bad = next(t for t, prev in zip(times, [self.now_ps] + times) if not prev <= t < until_ps)
         raise ValueError(f"edge at {bad} ps is outside [{self.now_ps}, {until_ps}) or out of order")
-
-    def _bad_sensor(self, edges: Sequence) -> None:
-        bad = next(e.sensor for e in edges if not 0 <= e.sensor < self.sensor_count)
-        raise ValueError(f"edge of sensor {bad}: this board has {self.sensor_count} sensors")
 
     def take_frame_trace(self) -> list[FrameTrace]:
         """The frames that have reached the host since the last call, in the order sent (Board(trace=True))."""

@@ -35,3 +35,23 @@ def test_a_refused_step_leaves_the_board_as_it_was():
         a.advance(ps(200_000), good + [Edge(ps(150_000), 0, 7, True)])
     assert a.advance(ps(200_000), good) == b.advance(ps(200_000), good)
     assert a.handler_cycles == b.handler_cycles > 0
+
+
+@pytest.mark.parametrize("native", [False, None])
+def test_edges_as_columns_give_what_edge_objects_give(native):
+    """advance_columns (the chain's way, no Edge per edge) is advance, stream and errors alike, on either engine."""
+    from tests.helpers.firmware import revolution_edges, to_edges
+    edges = to_edges(revolution_edges(6))
+    a, b = board(native=native), board(native=native)
+    step, sent = ps(720_000), 0
+    for k in range(1, 60):
+        mine = [e for e in edges if (k - 1) * step <= e.time_ps < k * step]
+        want = a.advance(k * step, mine)
+        got = b.advance_columns(k * step, [e.time_ps for e in mine], [e.sensor for e in mine], [e.rising for e in mine])
+        assert got == want
+        sent += len(got)
+    assert sent > 10 and b.handler_cycles == a.handler_cycles > 0
+    with pytest.raises(ValueError, match="edge of sensor 5: this board has 4 sensors"):
+        b.advance_columns(61 * step, [60 * step + 10], [5], [True])
+    with pytest.raises(ValueError, match=r"edge at 10 ps is outside"):
+        b.advance_columns(61 * step, [10], [0], [True])
