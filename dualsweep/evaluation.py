@@ -192,6 +192,7 @@ class Evaluator:
         self._crossings: dict[tuple[int, int, int], list[int]] = defaultdict(list)
         # (object, station id, axis, sensor) → sorted ps: a per-pulse pose is one sensor's crossing
         self._sensor_crossings: dict[tuple[int, int, int, int], list[int]] = defaultdict(list)
+        self._next_prune = 0   # ps: add_crossings forgets old crossings when the newest passes this
         self._station_position = {bs.station_id: np.array(bs.position_m) for bs in world.config.base_stations}
         self._frames: list[dict[int, object]] = [{} for _ in range(object_count)]  # per object: seq → FrameTrace
         self._latencies = Quantiles()   # per laser crossing: crossing → its Sweep's bytes at the host
@@ -216,7 +217,9 @@ class Evaluator:
             self._crossings[(c.object_id, c.station, c.axis)].append(c.time_ps)
             self._sensor_crossings[(c.object_id, c.station, c.axis, c.sensor)].append(c.time_ps)
             newest = c.time_ps
-        if newest is not None:
+        if newest is not None and newest >= self._next_prune:
+            # now and then, not every step: what is kept a little longer is never named either
+            self._next_prune = newest + KEEP_PAST_PS // 100
             horizon = newest - KEEP_PAST_PS
             for times in (*self._crossings.values(), *self._sensor_crossings.values()):
                 if times and times[0] < horizon:
