@@ -58,6 +58,10 @@ _SPAWN_SPEED = 0.05          # m/s (and ω × radius): below it, still: motion b
 _MERGE_AGE = 30              # sweeps (1 s) before hypotheses may merge: until then P holds the start's spread
 _OTHERS_DECIDE_S = 1.0       # another station's angles used this recently decide the branch: no twins
 _EYE13 = np.eye(13)
+_new = object.__new__
+# the fields of a PoseEstimate in the C's pose buffer (host/native/ekf.h's EKF_PO_*)
+_PO_POS, _PO_R, _PO_Q = slice(nh.PO_POS, nh.PO_R), slice(nh.PO_R, nh.PO_Q), slice(nh.PO_Q, nh.PO_VEL)
+_PO_VEL, _PO_OMEGA, _PO_COV = slice(nh.PO_VEL, nh.PO_OMEGA), slice(nh.PO_OMEGA, nh.PO_COV), slice(nh.PO_COV, nh.PO_LAST_POS)
 
 
 class TrackFlags(IntFlag):
@@ -266,7 +270,16 @@ class PoseTracker:
                     self.last_used[station] = t_ref
         return self._finish_sweep(station, axis, seen, t_ref, t_state, accepted_any, gated_any, rms)
 
-    def _update_native(self, axis, z, times, t0, station, n):
+    def update_sweep(self, axis: int, angles: np.ndarray, time_s: float, times_s: np.ndarray,
+                     station: int = 0) -> PoseEstimate | None:
+        """``update`` for a caller whose inputs are already checked: ``axis`` 0 or 1, ``station`` one of
+        the tracker's, ``angles`` and ``times_s`` C-contiguous float64 arrays of shape (N,), ``time_s`` a
+        float (the host pipeline's sweeps). The same result and state as ``update``, without the checks."""
+        if self._native is not None and self._hyps and not self.adaptive_noise:
+            return self._update_native(axis, angles, times_s, time_s, station, len(angles), True)
+        return self.update(axis, angles, time_s, times_s=times_s, station=station)
+
+    def _update_native(self, axis, z, times, t0, station, n, contiguous=False):
         """update with a track and fixed noise, in one call to the C: the sweep's times, the prediction,
         _update_one of every hypothesis and the pose of the best."""
         ffi, lib = self._native.ffi, self._native.lib
@@ -276,10 +289,13 @@ class PoseTracker:
         for k, h in enumerate(hyps):
             ptrs[k] = h.ptr
         pose = np.empty(lib.EKF_POSE_OUT_SIZE)
+        zc, tc = (z, times) if contiguous else (np.ascontiguousarray(z),
+                                                None if times is None else np.ascontiguousarray(times))
+        from_buffer = ffi.from_buffer
         code = lib.ekf_tracker_update(ptrs, len(hyps), self._points_p, self._model_p[station, axis], axis,
-                                      ffi.from_buffer("double[]", np.ascontiguousarray(z)),
-                                      ffi.NULL if times is None else ffi.from_buffer("double[]", np.ascontiguousarray(times)),
-                                      n, t0, tu, out, ffi.from_buffer("double[]", pose))
+                                      from_buffer("double[]", zc),
+                                      ffi.NULL if tc is None else from_buffer("double[]", tc),
+                                      n, t0, tu, out, from_buffer("double[]", pose))
         self.q_scale, self.noise_var, self._last_dt = out[nh.SW_Q_SCALE], out[nh.SW_NOISE_VAR], out[nh.SW_LAST_DT]
         if code:
             nh.raise_for(code)
@@ -778,9 +794,14 @@ class PoseTracker:
         if ambiguous:
             flags = int(flags) | _AMBIGUOUS
         self._last_pose = o     # (R, p) taken out of it when a restart asks (_previous_pose)
-        return PoseEstimate(t, o[nh.PO_POS:nh.PO_R], o[nh.PO_R:nh.PO_Q].reshape(3, 3), o[nh.PO_Q:nh.PO_VEL],
-                            o[nh.PO_VEL:nh.PO_OMEGA], o[nh.PO_OMEGA:nh.PO_COV],
-                            o[nh.PO_COV:nh.PO_LAST_POS].reshape(6, 6), rms, ambiguous, int(flags))
+        # Built as PoseEstimate's __init__ would (the same fields, in order), without its frozen setattrs:
+        # the estimate is made once per sweep or crossing, and the generated __init__ costs twice this.
+        estimate = _new(PoseEstimate)
+        estimate.__dict__.update(time_s=t, position=o[_PO_POS], rotation=o[_PO_R].reshape(3, 3),
+                                 quaternion=o[_PO_Q], velocity=o[_PO_VEL], angular_velocity=o[_PO_OMEGA],
+                                 covariance=o[_PO_COV].reshape(6, 6), rms_residual=rms, ambiguous=ambiguous,
+                                 flags=int(flags))
+        return estimate
 
 
 def _close(a: Hypothesis, b: Hypothesis, limit: float | None = None) -> bool:

@@ -54,6 +54,7 @@ POSE_RATE_WINDOW_S = 2.0
 # turn (wall reflections make 0.3-1 %; a free-running second station, 98 %): checked per this many pulses.
 FOREIGN_SHARE = 0.25
 FOREIGN_CHECK_PULSES = 400
+_new = object.__new__
 
 
 class CalibrationSource(Enum):
@@ -80,6 +81,31 @@ class PoseOutput:
     station: int = 0             # the base station of that sweep
     stations: tuple[int, ...] = (0,)  # the stations whose sweeps the estimate used in the last 2 revolution cycles
     sensor: int | None = None    # per pulse: the sensor whose single crossing gave this pose; None: a whole sweep's
+
+
+(_set_object, _set_time, _set_arrival, _set_seq, _set_index, _set_axis, _set_estimate, _set_seen, _set_calibrated,
+ _set_station, _set_stations, _set_sensor) = (getattr(PoseOutput, f.name).__set__ for f in dataclasses.fields(PoseOutput))
+_STATION_0 = (0,)
+
+
+def _pose_output(object_id, time_s, arrival_s, seq, sweep_index, axis, estimate, seen, calibrated, station, stations,
+                 sensor) -> PoseOutput:
+    """PoseOutput(...) with every field given, without the frozen __init__'s setattrs: one is made per
+    pose, and filling its slots directly costs about half as much."""
+    pose = _new(PoseOutput)
+    _set_object(pose, object_id)
+    _set_time(pose, time_s)
+    _set_arrival(pose, arrival_s)
+    _set_seq(pose, seq)
+    _set_index(pose, sweep_index)
+    _set_axis(pose, axis)
+    _set_estimate(pose, estimate)
+    _set_seen(pose, seen)
+    _set_calibrated(pose, calibrated)
+    _set_station(pose, station)
+    _set_stations(pose, stations)
+    _set_sensor(pose, sensor)
+    return pose
 
 
 class EventLevel(enum.StrEnum):
@@ -235,11 +261,16 @@ class HostPipeline:
         self._now = arrival_s
         self.stats.bytes += len(data)
         out: list[PoseOutput] = []
+        stats = self.stats
         for item in self._decoder.feed(data):
-            if isinstance(item, DecodeError):
+            if type(item) is Sweep:
+                stats.frames_ok += 1
+                if not self._steady_sweep(item, out):
+                    self._message(item, out)
+            elif isinstance(item, DecodeError):
                 self._decode_error(item)
             else:
-                self.stats.frames_ok += 1
+                stats.frames_ok += 1
                 self._message(item, out)
         if self._decoder.unfinished_bytes > protocol.MAX_ENCODED:  # said now: its delimiter may never come
             self._event(EventLevel.WARNING, EventCode.DECODE_ERROR, None,
@@ -400,6 +431,72 @@ class HostPipeline:
                     f"command type 0x{msg.command_type:02x} seq {msg.command_seq}, which this host did not send")
             self._event(EventLevel.WARNING, EventCode.NACK, dev.id,
                         f"device {dev.id} refused {what}: {_nack_reason(msg.reason)}")
+
+    def _steady_sweep(self, sweep: Sweep, out: list[PoseOutput]) -> bool:
+        """_message for a Sweep in the common case, done in one place: one station at the identity, the
+        device known with its DeviceInfo, its tracker a running PoseTracker, no sequence gap, the window
+        usable as it is and no command waiting for its reply. False, having changed nothing, where any of
+        these does not hold: _message then takes it, with every check and event."""
+        dev = self.devices.get(sweep.device)
+        if dev is None or not self._one_station or self.session.pending:
+            return False
+        info, tracker, last_sync, last_seq = dev.info, dev.tracker, dev.last_sync_tick, dev.last_seq
+        if info is None or type(tracker) is not PoseTracker or last_sync is None or last_seq is None:
+            return False
+        seq, pulses, sync, period_ticks = sweep.seq, sweep.pulses, sweep.sync_tick, sweep.period_ticks
+        constellation = dev.constellation
+        if ((seq - last_seq - 1) & 0xFFFF or constellation is None or sweep.base_station != 0 or sync < last_sync
+                or period_ticks <= 0 or len(pulses) != constellation.size or 0 not in dev.periods):
+            return False
+        period = dev.period_ticks
+        tick_hz = info.timer_clock_hz / (info.prescaler + 1)    # DeviceInfo.tick_hz
+        if (period and abs(period_ticks - period) > PERIOD_CHANGE * period) or not tick_hz > 0:
+            return False
+        timing = self.config.timing
+        if timing != "centre" and timing != "rising":
+            return False
+        # What _message, _sweep, _window_opens and _use_sweep do with it, in their order.
+        dev.last_seq = seq
+        stats = self.stats
+        stats.sweeps += 1
+        seen = multiple = 0
+        for p in pulses:
+            f = p.flags
+            if f & _SEEN:
+                seen += 1
+                if f & _MULTIPLE:
+                    multiple += 1
+        counts = dev.slots.get(0)
+        if counts is None or counts[0] + seen >= FOREIGN_CHECK_PULSES:
+            self._count_multiple(dev, 0, [p.flags for p in pulses])
+        else:
+            counts[0] += seen
+            counts[1] += multiple
+        by_station = stats.sweeps_by_station
+        by_station[0] = by_station.get(0, 0) + 1
+        dev.last_sync_tick = sync
+        dev.last_sync[0] = sync
+        try:
+            if timing == "centre":      # sweep_angles_times' numbers
+                nan = math.nan
+                ticks = [0.5 * (p.rise + p.fall) if p.flags & 0x09 == 0x01 else nan for p in pulses]
+                scale = 2.0 * math.pi / period_ticks
+                angles = np.array([t * scale for t in ticks], dtype=float)
+                times = np.array([(sync + t) / tick_hz for t in ticks], dtype=float)
+            else:
+                angles, times = sweep_angles_times(sweep, tick_hz, timing=timing)
+            estimate = tracker.update_sweep(sweep.axis, angles, sync / tick_hz, times)
+        except (ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
+            self._solver_error(dev, f"sweep {sweep.sweep_index}", exc)
+            return True
+        stats.sweeps_used += 1
+        if estimate is not None:
+            out.append(_pose_output(dev.id, estimate.time_s, self._now, seq, sweep.sweep_index, sweep.axis,
+                                    estimate, tuple([p.flags & 1 == 1 for p in pulses]), 0 in dev.calibrations,
+                                    0, _STATION_0, None))
+            stats.poses += 1
+            stats.last_residual = float(estimate.rms_residual)
+        return True
 
     def _hold(self, dev: _Device, msg: Sweep | SweepStart | Crossing) -> None:
         if len(dev.held) >= MAX_HELD_SWEEPS:
