@@ -270,7 +270,7 @@ class PoseTracker:
                     self.last_used[station] = t_ref
         return self._finish_sweep(station, axis, seen, t_ref, t_state, accepted_any, gated_any, rms)
 
-    def update_sweep(self, axis: int, angles: np.ndarray, time_s: float, times_s: np.ndarray,
+    def update_unchecked(self, axis: int, angles: np.ndarray, time_s: float, times_s: np.ndarray,
                      station: int = 0) -> PoseEstimate | None:
         """``update`` for a caller whose inputs are already checked: ``axis`` 0 or 1, ``station`` one of
         the tracker's, ``angles`` and ``times_s`` C-contiguous float64 arrays of shape (N,), ``time_s`` a
@@ -355,8 +355,16 @@ class PoseTracker:
         angle, t = float(angle), float(time_s)
         if not math.isfinite(angle) or not math.isfinite(t):
             raise ValueError(f"crossing angle {angle!r} rad at {t!r} s: both must be finite")
+        return self.update_crossing_unchecked(station, axis, sensor, angle, t)
+
+    def update_crossing_unchecked(self, station: int, axis: int, sensor: int, angle: float,
+                                  t: float) -> PoseEstimate | None:
+        """``update_crossing`` for a caller whose inputs are already checked: ``station`` one of the
+        tracker's, ``axis`` 0 or 1, ``sensor`` an int in 0..N-1, ``angle`` and ``t`` finite floats
+        (the host pipeline's crossings). The same result and state, without the checks."""
         if not self._hyps:
             return None
+        n = len(self.points)
         flags = 0
         hyps = self._hyps
         # One angle cannot tell a reflection from the object starting to move: the second gated

@@ -263,7 +263,11 @@ class HostPipeline:
         out: list[PoseOutput] = []
         stats = self.stats
         for item in self._decoder.feed(data):
-            if type(item) is Sweep:
+            if type(item) is Crossing:
+                stats.frames_ok += 1
+                if not self._steady_crossing(item, out):
+                    self._message(item, out)
+            elif type(item) is Sweep:
                 stats.frames_ok += 1
                 if not self._steady_sweep(item, out):
                     self._message(item, out)
@@ -459,13 +463,30 @@ class HostPipeline:
         dev.last_seq = seq
         stats = self.stats
         stats.sweeps += 1
+        # One pass over the pulses: _count_multiple's counts, sweep_angles_times' numbers (centre timing:
+        # SEEN and not NO_FALL) and PoseOutput.seen.
         seen = multiple = 0
+        nan = math.nan
+        scale = 2.0 * math.pi / period_ticks
+        angles, times, seen_flags = [], [], []
         for p in pulses:
             f = p.flags
             if f & _SEEN:
                 seen += 1
                 if f & _MULTIPLE:
                     multiple += 1
+                seen_flags.append(True)
+                if f & _NO_FALL:
+                    angles.append(nan)
+                    times.append(nan)
+                else:
+                    t = 0.5 * (p.rise + p.fall)
+                    angles.append(t * scale)
+                    times.append((sync + t) / tick_hz)
+            else:
+                seen_flags.append(False)
+                angles.append(nan)
+                times.append(nan)
         counts = dev.slots.get(0)
         if counts is None or counts[0] + seen >= FOREIGN_CHECK_PULSES:
             self._count_multiple(dev, 0, [p.flags for p in pulses])
@@ -477,25 +498,75 @@ class HostPipeline:
         dev.last_sync_tick = sync
         dev.last_sync[0] = sync
         try:
-            if timing == "centre":      # sweep_angles_times' numbers
-                nan = math.nan
-                ticks = [0.5 * (p.rise + p.fall) if p.flags & 0x09 == 0x01 else nan for p in pulses]
-                scale = 2.0 * math.pi / period_ticks
-                angles = np.array([t * scale for t in ticks], dtype=float)
-                times = np.array([(sync + t) / tick_hz for t in ticks], dtype=float)
+            if timing == "centre":
+                angles, times = np.array(angles, dtype=float), np.array(times, dtype=float)
             else:
                 angles, times = sweep_angles_times(sweep, tick_hz, timing=timing)
-            estimate = tracker.update_sweep(sweep.axis, angles, sync / tick_hz, times)
+            estimate = tracker.update_unchecked(sweep.axis, angles, sync / tick_hz, times)
         except (ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
             self._solver_error(dev, f"sweep {sweep.sweep_index}", exc)
             return True
         stats.sweeps_used += 1
         if estimate is not None:
             out.append(_pose_output(dev.id, estimate.time_s, self._now, seq, sweep.sweep_index, sweep.axis,
-                                    estimate, tuple([p.flags & 1 == 1 for p in pulses]), 0 in dev.calibrations,
+                                    estimate, tuple(seen_flags), 0 in dev.calibrations,
                                     0, _STATION_0, None))
             stats.poses += 1
             stats.last_residual = float(estimate.rms_residual)
+        return True
+
+    def _steady_crossing(self, crossing: Crossing, out: list[PoseOutput]) -> bool:
+        """_message for a Crossing in the common case, done in one place: one station at the identity, the
+        device known with its DeviceInfo and matching sensor count, its window open, its tracker a running
+        PoseTracker, a usable time, no sequence gap and no command waiting for its reply. False, having
+        changed nothing, where any of these does not hold: _message then takes it."""
+        dev = self.devices.get(crossing.device)
+        if dev is None or not self._one_station or self.session.pending:
+            return False
+        info, tracker, last_seq, constellation = dev.info, dev.tracker, dev.last_seq, dev.constellation
+        if (info is None or type(tracker) is not PoseTracker or last_seq is None or constellation is None
+                or not tracker._hyps):
+            return False
+        seq, station, sensor, axis = crossing.seq, crossing.base_station, crossing.sensor, crossing.axis
+        if (seq - last_seq - 1) & 0xFFFF or station != 0:
+            return False
+        windows = dev.windows.get(0)
+        start = None if windows is None else windows.get(crossing.sweep_index & 0xFFFF)
+        n = constellation.size
+        if start is None or start.axis != axis or sensor >= n or len(info.channels) != n:
+            return False
+        ticks = crossing_ticks(crossing, timing=self.config.timing)
+        tick_hz = info.timer_clock_hz / (info.prescaler + 1)    # DeviceInfo.tick_hz
+        if ticks is None or not tick_hz > 0:
+            return False
+        # What _message and _crossing do with it, in their order.
+        dev.last_seq = seq
+        stats = self.stats
+        stats.crossings += 1
+        flags = crossing.flags
+        counts = dev.slots.get(0)
+        if counts is None or counts[0] + 1 >= FOREIGN_CHECK_PULSES:
+            self._count_multiple(dev, 0, (flags,))
+        elif flags & _SEEN:     # _count_multiple's counts
+            counts[0] += 1
+            if flags & _MULTIPLE:
+                counts[1] += 1
+        try:
+            estimate = tracker.update_crossing_unchecked(0, axis, sensor, 2.0 * math.pi * ticks / start.period_ticks,
+                                                         (start.sync_tick + ticks) / tick_hz)
+        except (ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
+            self._solver_error(dev, f"a crossing of sweep {start.sweep_index}", exc)
+            return True
+        stats.crossings_used += 1
+        if estimate is None:    # the track was lost: the next windows' crossings are gathered again
+            return True
+        seen = self._one_seen.get((n, sensor))
+        if seen is None:
+            seen = self._one_seen[n, sensor] = tuple(i == sensor for i in range(n))
+        out.append(_pose_output(dev.id, estimate.time_s, self._now, seq, start.sweep_index, axis, estimate, seen,
+                                0 in dev.calibrations, 0, _STATION_0, sensor))
+        stats.poses += 1
+        stats.last_residual = float(estimate.rms_residual)
         return True
 
     def _hold(self, dev: _Device, msg: Sweep | SweepStart | Crossing) -> None:
