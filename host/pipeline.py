@@ -438,11 +438,11 @@ class HostPipeline:
 
     def _steady_sweep(self, sweep: Sweep, out: list[PoseOutput]) -> bool:
         """_message for a Sweep in the common case, done in one place: one station at the identity, the
-        device known with its DeviceInfo, its tracker a running PoseTracker, no sequence gap, the window
-        usable as it is and no command waiting for its reply. False, having changed nothing, where any of
+        device known with its DeviceInfo, its tracker a running PoseTracker, no sequence gap, and the window
+        usable as it is. False, having changed nothing, where any of
         these does not hold: _message then takes it, with every check and event."""
         dev = self.devices.get(sweep.device)
-        if dev is None or not self._one_station or self.session.pending:
+        if dev is None or not self._one_station:    # (session.receive: a Sweep or Crossing answers no command)
             return False
         info, tracker, last_sync, last_seq = dev.info, dev.tracker, dev.last_sync_tick, dev.last_seq
         if info is None or type(tracker) is not PoseTracker or last_sync is None or last_seq is None:
@@ -518,10 +518,10 @@ class HostPipeline:
     def _steady_crossing(self, crossing: Crossing, out: list[PoseOutput]) -> bool:
         """_message for a Crossing in the common case, done in one place: one station at the identity, the
         device known with its DeviceInfo and matching sensor count, its window open, its tracker a running
-        PoseTracker, a usable time, no sequence gap and no command waiting for its reply. False, having
+        PoseTracker, a usable time and no sequence gap. False, having
         changed nothing, where any of these does not hold: _message then takes it."""
         dev = self.devices.get(crossing.device)
-        if dev is None or not self._one_station or self.session.pending:
+        if dev is None or not self._one_station:    # (session.receive: a Sweep or Crossing answers no command)
             return False
         info, tracker, last_seq, constellation = dev.info, dev.tracker, dev.last_seq, dev.constellation
         if (info is None or type(tracker) is not PoseTracker or last_seq is None or constellation is None
