@@ -270,16 +270,21 @@ class PoseTracker:
                     self.last_used[station] = t_ref
         return self._finish_sweep(station, axis, seen, t_ref, t_state, accepted_any, gated_any, rms)
 
-    def update_unchecked(self, axis: int, angles: np.ndarray, time_s: float, times_s: np.ndarray,
-                     station: int = 0) -> PoseEstimate | None:
+    def update_unchecked(self, axis: int, angles, time_s: float, times_s, station: int = 0) -> PoseEstimate | None:
         """``update`` for a caller whose inputs are already checked: ``axis`` 0 or 1, ``station`` one of
-        the tracker's, ``angles`` and ``times_s`` C-contiguous float64 arrays of shape (N,), ``time_s`` a
+        the tracker's, ``angles`` and ``times_s`` N floats each (lists or float64 arrays), ``time_s`` a
         float (the host pipeline's sweeps). The same result and state as ``update``, without the checks."""
-        if self._native is not None and self._hyps and not self.adaptive_noise:
-            return self._update_native(axis, angles, times_s, time_s, station, len(angles), True)
-        return self.update(axis, angles, time_s, times_s=times_s, station=station)
+        if self._native is None or not self._hyps or self.adaptive_noise:
+            return self.update(axis, angles, time_s, times_s=times_s, station=station)
+        # The C reads the sweep from the tracker's own buffers: no arrays to make per sweep. The angles
+        # are kept as given for a restart (_try_start makes them an array).
+        n = len(angles)
+        z_c, t_c = self._z_c, self._times_c
+        z_c[0:n] = angles
+        t_c[0:n] = times_s
+        return self._update_native(axis, angles, t_c, time_s, station, n, z_c)
 
-    def _update_native(self, axis, z, times, t0, station, n, contiguous=False):
+    def _update_native(self, axis, z, times, t0, station, n, z_c=None):
         """update with a track and fixed noise, in one call to the C: the sweep's times, the prediction,
         _update_one of every hypothesis and the pose of the best."""
         ffi, lib = self._native.ffi, self._native.lib
@@ -289,13 +294,11 @@ class PoseTracker:
         for k, h in enumerate(hyps):
             ptrs[k] = h.ptr
         pose = np.empty(lib.EKF_POSE_OUT_SIZE)
-        zc, tc = (z, times) if contiguous else (np.ascontiguousarray(z),
-                                                None if times is None else np.ascontiguousarray(times))
-        from_buffer = ffi.from_buffer
-        code = lib.ekf_tracker_update(ptrs, len(hyps), self._points_p, self._model_p[station, axis], axis,
-                                      from_buffer("double[]", zc),
-                                      ffi.NULL if tc is None else from_buffer("double[]", tc),
-                                      n, t0, tu, out, from_buffer("double[]", pose))
+        if z_c is None:     # update's arrays; else (update_unchecked) z_c and times are the C buffers
+            z_c = ffi.from_buffer("double[]", np.ascontiguousarray(z))
+            times = ffi.NULL if times is None else ffi.from_buffer("double[]", np.ascontiguousarray(times))
+        code = lib.ekf_tracker_update(ptrs, len(hyps), self._points_p, self._model_p[station, axis], axis, z_c,
+                                      times, n, t0, tu, out, ffi.from_buffer("double[]", pose))
         self.q_scale, self.noise_var, self._last_dt = out[nh.SW_Q_SCALE], out[nh.SW_NOISE_VAR], out[nh.SW_LAST_DT]
         if code:
             nh.raise_for(code)
@@ -334,7 +337,8 @@ class PoseTracker:
                     return _replace_flags(est, est.flags | TrackFlags.REINITIALISED)
         else:
             self._rejected = 0
-        self._prune()
+        if len(self._hyps) > 1:     # (_prune returns at once otherwise: the call is saved per sweep)
+            self._prune()
         if axis == 1 and len(self.points) == 3 and len(self._hyps) < _MAX_HYPOTHESES:
             self._spawn_twins(station, t_ref)
         if pose is not None and len(self._hyps) == 1 and self._hyps[0] is hyps[0]:
@@ -412,7 +416,8 @@ class PoseTracker:
                 self._rejected = self._gated_crossings = 0
                 self._lost = True
                 return None
-        self._prune()
+        if len(self._hyps) > 1:     # (_prune returns at once otherwise: the call is saved per sweep)
+            self._prune()
         if axis == 1 and n == 3 and len(self._hyps) < _MAX_HYPOTHESES:
             self._spawn_twins(station, t)
         if pose is not None and len(self._hyps) == 1 and self._hyps[0] is hyps[0]:
@@ -497,7 +502,8 @@ class PoseTracker:
         z_other, _, t_other = self._last[other]
         if abs(t_ref - t_other) > self.max_pair_gap_s:
             return None
-        az, el = (self._last[station, 0][0], self._last[station, 1][0])
+        az, el = (np.asarray(self._last[station, 0][0], float),   # update_unchecked keeps what it was given
+                  np.asarray(self._last[station, 1][0], float))
         prev = self._initial if self._initial is not None else self._previous_pose()
         pose = self.stations[station]
         moved = not pose.is_identity
@@ -657,6 +663,8 @@ class PoseTracker:
                          for k in self.stations for axis in (0, 1)}
         self._model_p = {key: ffi.from_buffer("double[]", m) for key, m in self._model_c.items()}
         self._tl = ffi.new("double[]", len(self.points))
+        self._z_c = ffi.new("double[]", len(self.points))      # update_unchecked's angles and times
+        self._times_c = ffi.new("double[]", len(self.points))
         self._t_ref = ffi.new("double[1]")
         self._tuning = ffi.new("double[]", lib.lib.EKF_TUNING_SIZE)
         self._sweep_out = ffi.new("double[]", lib.lib.EKF_SWEEP_OUT_SIZE)

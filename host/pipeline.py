@@ -271,6 +271,10 @@ class HostPipeline:
                 stats.frames_ok += 1
                 if not self._steady_sweep(item, out):
                     self._message(item, out)
+            elif type(item) is SweepStart:
+                stats.frames_ok += 1
+                if not self._steady_sweep_start(item):
+                    self._message(item, out)
             elif isinstance(item, DecodeError):
                 self._decode_error(item)
             else:
@@ -498,9 +502,7 @@ class HostPipeline:
         dev.last_sync_tick = sync
         dev.last_sync[0] = sync
         try:
-            if timing == "centre":
-                angles, times = np.array(angles, dtype=float), np.array(times, dtype=float)
-            else:
+            if timing != "centre":
                 angles, times = sweep_angles_times(sweep, tick_hz, timing=timing)
             estimate = tracker.update_unchecked(sweep.axis, angles, sync / tick_hz, times)
         except (ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
@@ -513,6 +515,37 @@ class HostPipeline:
                                     0, _STATION_0, None))
             stats.poses += 1
             stats.last_residual = float(estimate.rms_residual)
+        return True
+
+    def _steady_sweep_start(self, start: SweepStart) -> bool:
+        """_message for a SweepStart in the common case, done in one place: one station at the identity, the
+        device known with its DeviceInfo, its tracker made, no sequence gap, no crossings gathered and the
+        window usable as it is. False, having changed nothing, where any of these does not hold."""
+        dev = self.devices.get(start.device)
+        if dev is None or not self._one_station:    # (session.receive: a SweepStart answers no command)
+            return False
+        last_sync, last_seq = dev.last_sync_tick, dev.last_seq
+        if (dev.info is None or dev.tracker is None or last_sync is None or last_seq is None or dev.gathering
+                or dev.constellation is None):
+            return False
+        seq, sync, period_ticks = start.seq, start.sync_tick, start.period_ticks
+        if (seq - last_seq - 1) & 0xFFFF or start.base_station != 0 or sync < last_sync or period_ticks <= 0:
+            return False
+        period = dev.period_ticks
+        if (period and abs(period_ticks - period) > PERIOD_CHANGE * period) or 0 not in dev.periods:
+            return False
+        # What _message, _sweep_start and _window_opens do with it, in their order.
+        dev.last_seq = seq
+        stats = self.stats
+        stats.sweep_starts += 1
+        by_station = stats.sweeps_by_station
+        by_station[0] = by_station.get(0, 0) + 1
+        dev.last_sync_tick = sync
+        dev.last_sync[0] = sync
+        windows = dev.windows.setdefault(0, {})
+        windows[start.sweep_index & 0xFFFF] = start
+        while len(windows) > WINDOWS_KEPT:
+            del windows[next(iter(windows))]
         return True
 
     def _steady_crossing(self, crossing: Crossing, out: list[PoseOutput]) -> bool:

@@ -1,4 +1,5 @@
-"""The pipeline's steady-state paths (HostPipeline._steady_sweep, _steady_crossing) against its general path.
+"""The pipeline's steady-state paths (HostPipeline._steady_sweep, _steady_sweep_start, _steady_crossing) against
+its general path.
 
 The steady paths do for the common Sweep or Crossing what _message and the methods it calls do, in one
 place; the general path is the independent implementation here: the same bytes fed through a pipeline
@@ -20,7 +21,7 @@ import pytest
 import protocol
 from host import native
 from host.config import HostConfig
-from host.filter import PoseEstimate
+from host.filter import PoseEstimate, TrackFlags
 from host.pipeline import HostPipeline, PoseOutput, _pose_output
 
 PERIOD = 4_800_000
@@ -28,7 +29,8 @@ TICK_HZ = 72_000_000
 
 
 def _points(constellation: protocol.Constellation, t: float) -> np.ndarray:
-    """The sensors in the base frame at time t: a slow turn and drift about 1.7 m in front of the station."""
+    """The sensors in the base frame at time t (board time, s): a slow turn and drift about 1.7 m in front of
+    the station."""
     a = 1.2 + 0.3 * t
     c, s = math.cos(a), math.sin(a)
     rotation = np.array([[1, 0, 0], [0, c, -s], [0, s, c]])
@@ -74,6 +76,8 @@ def _stream(constellation: protocol.Constellation, revolutions: int, per_pulse: 
             pulses = []
             for i, angle in enumerate(angles):
                 centre = round(angle / (2 * math.pi) * period) + rng.randint(-300, 300)
+                if 250 <= rev < 253:    # garbage angles: every one gated, the track lost and started again
+                    centre += rng.randint(-200_000, 200_000)
                 flags = int(protocol.PulseFlags.SEEN)
                 rise, fall = centre - 200, centre + 200
                 if odd["unseen"] and i == 1:
@@ -126,20 +130,21 @@ def _exact(value):
 
 
 def _run(pieces, config, constellation, *, steady: bool, connect: bool):
-    """Everything the pipeline gives back, per feed and at the end; and how often a steady path took a message."""
+    """Everything the pipeline gives back, per feed and at the end; how often a steady path took a message; poses."""
     pipeline = HostPipeline(constellation, config)
     taken = [0]
     if steady:
-        for name in ("_steady_sweep", "_steady_crossing"):
+        for name in ("_steady_sweep", "_steady_crossing", "_steady_sweep_start"):
             method = getattr(pipeline, name)
 
-            def counted(message, out, method=method):
-                done = method(message, out)
+            def counted(*args, method=method):
+                done = method(*args)
                 taken[0] += done
                 return done
             setattr(pipeline, name, counted)
     else:   # the general path only
         pipeline._steady_sweep = pipeline._steady_crossing = lambda message, out: False
+        pipeline._steady_sweep_start = lambda message: False
     record = []
     if connect:     # GetInfo and SetStream stay pending: this board never answers
         record.append(pipeline.connect(0.0, protocol.SetStream(protocol.StreamMode.PER_SWEEP, 1000)))
@@ -171,6 +176,9 @@ def test_steady_paths_give_what_the_general_path_gives(monkeypatch, pure, per_pu
     assert len(steady) == len(general)
     for k, (a, b) in enumerate(zip(steady, general)):
         assert a == b, f"feed {k} differs"
+    flags = [pose[7][-1][1] for feed in general[1:-1] for pose in feed[0][1:]]     # PoseEstimate.flags
+    assert sum(f & TrackFlags.INITIALISING != 0 for f in flags) >= 3     # the track started again, and again
+    assert sum(f & TrackFlags.GATED_OUTLIER != 0 for f in flags) >= 10   # the garbage angles were gated
     events = {e[3][1] for feed in general[1:-1] for e in feed[1][1:]}
     for code in ("device_info", "sequence_gap", "calibration", "tracker_restart", "foreign_light",
                  "sweep_dropped", "sensor_count_mismatch"):
