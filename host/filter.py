@@ -26,7 +26,9 @@ Compiled: where host/native is built (and DUALSWEEP_PURE_PYTHON is not set) each
 lives in a buffer its C updates — one call per sweep for all hypotheses, one per crossing and
 hypothesis — and the policy here stays in Python for both. The numpy path (host/ekf.py and
 _update_one, _update_crossing_one here) is the reference: the same flags and hypotheses, poses to
-rounding (tests/host/test_native_ekf.py).
+rounding (tests/host/test_native_ekf.py). ``update_unchecked`` and ``update_crossing_unchecked`` are
+``update`` and ``update_crossing`` without the input checks, for the host pipeline, whose inputs are
+checked already (the same results and state).
 """
 from __future__ import annotations
 

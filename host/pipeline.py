@@ -19,6 +19,13 @@ one sensor at its own time: once the tracker runs it is one filter update and on
 (and with ``filter = false``) the crossings of a window are gathered, per (station, sweep_index),
 into the Sweep the board would have sent (the widest complete pulse per sensor, as the firmware
 keeps), which goes the start-up path when the station's next window opens.
+
+Speed: each Sweep, SweepStart and Crossing first tries a steady path (``_steady_sweep``,
+``_steady_sweep_start``, ``_steady_crossing``): the common case (one station at the identity, the
+device known with its DeviceInfo, the track running, no sequence gap) done in one method, with the
+same effects in the same order as the general path (``_message`` and what it calls). Anything else
+makes it decline before it changes anything, and the general path takes the message. The two give
+the same outputs bit for bit (tests/host/test_pipeline_fastpath.py).
 """
 from __future__ import annotations
 
