@@ -226,22 +226,11 @@ class Sweep(_Message):
             raise PayloadError(f"Sweep payload is {size} bytes, expected {_SWEEP.size + n * _PULSE.size} "
                                f"for {n} sensors")
         axis, base, n, flags, index, sync, period, *ticks = _sweep_struct(n).unpack(payload)
-        if axis > 1:    # Axis.ELEVATION, as a plain int: IntEnum's comparison is slow
+        if axis > Axis.ELEVATION:
             raise PayloadValueError(f"Sweep axis is {axis}, allowed 0 (azimuth) or 1 (elevation)")
-        # _make_pulse for each (rise, fall, flags), inline: this loop runs for every sensor of every sweep
-        pulses = []
-        append = pulses.append
-        for k in range(0, 3 * n, 3):
-            rise, fall, pulse_flags = ticks[k], ticks[k + 1], ticks[k + 2]
-            if rise or fall or pulse_flags:
-                pulse = _new(SensorPulse)
-                _set_rise(pulse, rise)
-                _set_fall(pulse, fall)
-                _set_pulse_flags(pulse, pulse_flags)
-                append(pulse)
-            else:
-                append(NOT_SEEN)
-        return _make_sweep(axis, index, sync, period, tuple(pulses), base, flags, seq, device)
+        it = iter(ticks)
+        return _make_sweep(axis, index, sync, period, tuple(map(_make_pulse, it, it, it)), base, flags,
+                           seq, device)
 
 
 _SWEEP_SETTERS = _slot_setters(Sweep, ("axis", "sweep_index", "sync_tick", "period_ticks", "pulses",
