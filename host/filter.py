@@ -26,7 +26,9 @@ Compiled: where host/native is built (and DUALSWEEP_PURE_PYTHON is not set) each
 lives in a buffer its C updates — one call per sweep for all hypotheses, one per crossing and
 hypothesis — and the policy here stays in Python for both. The numpy path (host/ekf.py and
 _update_one, _update_crossing_one here) is the reference: the same flags and hypotheses, poses to
-rounding (tests/host/test_native_ekf.py).
+rounding (tests/host/test_native_ekf.py). ``update_unchecked`` and ``update_crossing_unchecked`` are
+``update`` and ``update_crossing`` without the input checks, for the host pipeline, whose inputs are
+checked already (the same results and state).
 """
 from __future__ import annotations
 
@@ -58,6 +60,10 @@ _SPAWN_SPEED = 0.05          # m/s (and ω × radius): below it, still: motion b
 _MERGE_AGE = 30              # sweeps (1 s) before hypotheses may merge: until then P holds the start's spread
 _OTHERS_DECIDE_S = 1.0       # another station's angles used this recently decide the branch: no twins
 _EYE13 = np.eye(13)
+_new = object.__new__
+# the fields of a PoseEstimate in the C's pose buffer (host/native/ekf.h's EKF_PO_*)
+_PO_POS, _PO_R, _PO_Q = slice(nh.PO_POS, nh.PO_R), slice(nh.PO_R, nh.PO_Q), slice(nh.PO_Q, nh.PO_VEL)
+_PO_VEL, _PO_OMEGA, _PO_COV = slice(nh.PO_VEL, nh.PO_OMEGA), slice(nh.PO_OMEGA, nh.PO_COV), slice(nh.PO_COV, nh.PO_LAST_POS)
 
 
 class TrackFlags(IntFlag):
@@ -266,7 +272,21 @@ class PoseTracker:
                     self.last_used[station] = t_ref
         return self._finish_sweep(station, axis, seen, t_ref, t_state, accepted_any, gated_any, rms)
 
-    def _update_native(self, axis, z, times, t0, station, n):
+    def update_unchecked(self, axis: int, angles, time_s: float, times_s, station: int = 0) -> PoseEstimate | None:
+        """``update`` for a caller whose inputs are already checked: ``axis`` 0 or 1, ``station`` one of
+        the tracker's, ``angles`` and ``times_s`` N floats each (lists or float64 arrays), ``time_s`` a
+        float (the host pipeline's sweeps). The same result and state as ``update``, without the checks."""
+        if self._native is None or not self._hyps or self.adaptive_noise:
+            return self.update(axis, angles, time_s, times_s=times_s, station=station)
+        # The C reads the sweep from the tracker's own buffers: no arrays to make per sweep. The angles
+        # are kept as given for a restart (_try_start makes them an array).
+        n = len(angles)
+        z_c, t_c = self._z_c, self._times_c
+        z_c[0:n] = angles
+        t_c[0:n] = times_s
+        return self._update_native(axis, angles, t_c, time_s, station, n, z_c)
+
+    def _update_native(self, axis, z, times, t0, station, n, z_c=None):
         """update with a track and fixed noise, in one call to the C: the sweep's times, the prediction,
         _update_one of every hypothesis and the pose of the best."""
         ffi, lib = self._native.ffi, self._native.lib
@@ -276,10 +296,11 @@ class PoseTracker:
         for k, h in enumerate(hyps):
             ptrs[k] = h.ptr
         pose = np.empty(lib.EKF_POSE_OUT_SIZE)
-        code = lib.ekf_tracker_update(ptrs, len(hyps), self._points_p, self._model_p[station, axis], axis,
-                                      ffi.from_buffer("double[]", np.ascontiguousarray(z)),
-                                      ffi.NULL if times is None else ffi.from_buffer("double[]", np.ascontiguousarray(times)),
-                                      n, t0, tu, out, ffi.from_buffer("double[]", pose))
+        if z_c is None:     # update's arrays; else (update_unchecked) z_c and times are the C buffers
+            z_c = ffi.from_buffer("double[]", np.ascontiguousarray(z))
+            times = ffi.NULL if times is None else ffi.from_buffer("double[]", np.ascontiguousarray(times))
+        code = lib.ekf_tracker_update(ptrs, len(hyps), self._points_p, self._model_p[station, axis], axis, z_c,
+                                      times, n, t0, tu, out, ffi.from_buffer("double[]", pose))
         self.q_scale, self.noise_var, self._last_dt = out[nh.SW_Q_SCALE], out[nh.SW_NOISE_VAR], out[nh.SW_LAST_DT]
         if code:
             nh.raise_for(code)
@@ -318,7 +339,8 @@ class PoseTracker:
                     return _replace_flags(est, est.flags | TrackFlags.REINITIALISED)
         else:
             self._rejected = 0
-        self._prune()
+        if len(self._hyps) > 1:     # (_prune returns at once otherwise: the call is saved per sweep)
+            self._prune()
         if axis == 1 and len(self.points) == 3 and len(self._hyps) < _MAX_HYPOTHESES:
             self._spawn_twins(station, t_ref)
         if pose is not None and len(self._hyps) == 1 and self._hyps[0] is hyps[0]:
@@ -339,8 +361,16 @@ class PoseTracker:
         angle, t = float(angle), float(time_s)
         if not math.isfinite(angle) or not math.isfinite(t):
             raise ValueError(f"crossing angle {angle!r} rad at {t!r} s: both must be finite")
+        return self.update_crossing_unchecked(station, axis, sensor, angle, t)
+
+    def update_crossing_unchecked(self, station: int, axis: int, sensor: int, angle: float,
+                                  t: float) -> PoseEstimate | None:
+        """``update_crossing`` for a caller whose inputs are already checked: ``station`` one of the
+        tracker's, ``axis`` 0 or 1, ``sensor`` an int in 0..N-1, ``angle`` and ``t`` finite floats
+        (the host pipeline's crossings). The same result and state, without the checks."""
         if not self._hyps:
             return None
+        n = len(self.points)
         flags = 0
         hyps = self._hyps
         # One angle cannot tell a reflection from the object starting to move: the second gated
@@ -388,7 +418,8 @@ class PoseTracker:
                 self._rejected = self._gated_crossings = 0
                 self._lost = True
                 return None
-        self._prune()
+        if len(self._hyps) > 1:     # (_prune returns at once otherwise: the call is saved per sweep)
+            self._prune()
         if axis == 1 and n == 3 and len(self._hyps) < _MAX_HYPOTHESES:
             self._spawn_twins(station, t)
         if pose is not None and len(self._hyps) == 1 and self._hyps[0] is hyps[0]:
@@ -473,7 +504,8 @@ class PoseTracker:
         z_other, _, t_other = self._last[other]
         if abs(t_ref - t_other) > self.max_pair_gap_s:
             return None
-        az, el = (self._last[station, 0][0], self._last[station, 1][0])
+        az, el = (np.asarray(self._last[station, 0][0], float),   # update_unchecked keeps what it was given
+                  np.asarray(self._last[station, 1][0], float))
         prev = self._initial if self._initial is not None else self._previous_pose()
         pose = self.stations[station]
         moved = not pose.is_identity
@@ -633,6 +665,8 @@ class PoseTracker:
                          for k in self.stations for axis in (0, 1)}
         self._model_p = {key: ffi.from_buffer("double[]", m) for key, m in self._model_c.items()}
         self._tl = ffi.new("double[]", len(self.points))
+        self._z_c = ffi.new("double[]", len(self.points))      # update_unchecked's angles and times
+        self._times_c = ffi.new("double[]", len(self.points))
         self._t_ref = ffi.new("double[1]")
         self._tuning = ffi.new("double[]", lib.lib.EKF_TUNING_SIZE)
         self._sweep_out = ffi.new("double[]", lib.lib.EKF_SWEEP_OUT_SIZE)
@@ -778,9 +812,14 @@ class PoseTracker:
         if ambiguous:
             flags = int(flags) | _AMBIGUOUS
         self._last_pose = o     # (R, p) taken out of it when a restart asks (_previous_pose)
-        return PoseEstimate(t, o[nh.PO_POS:nh.PO_R], o[nh.PO_R:nh.PO_Q].reshape(3, 3), o[nh.PO_Q:nh.PO_VEL],
-                            o[nh.PO_VEL:nh.PO_OMEGA], o[nh.PO_OMEGA:nh.PO_COV],
-                            o[nh.PO_COV:nh.PO_LAST_POS].reshape(6, 6), rms, ambiguous, int(flags))
+        # Built as PoseEstimate's __init__ would (the same fields, in order), without its frozen setattrs:
+        # the estimate is made once per sweep or crossing, and the generated __init__ costs twice this.
+        estimate = _new(PoseEstimate)
+        estimate.__dict__.update(time_s=t, position=o[_PO_POS], rotation=o[_PO_R].reshape(3, 3),
+                                 quaternion=o[_PO_Q], velocity=o[_PO_VEL], angular_velocity=o[_PO_OMEGA],
+                                 covariance=o[_PO_COV].reshape(6, 6), rms_residual=rms, ambiguous=ambiguous,
+                                 flags=int(flags))
+        return estimate
 
 
 def _close(a: Hypothesis, b: Hypothesis, limit: float | None = None) -> bool:
