@@ -19,7 +19,7 @@ import protocol
 from dualsweep.rig import load_rig
 from emulator import World, WorldConfig
 from firmware_model import Board
-from tests.helpers.native_core import command_schedule, compiler, dozen, native_board, python_state, world_table
+from tests.helpers.native_core import command_schedule, compiler, dozen, lockstep, native_board, python_state, world_table
 from tests.helpers.stations_edges import station_edges
 
 pytestmark = pytest.mark.skipif(compiler() is None, reason="no host C compiler (gcc, cc or $CC) for firmware/core")
@@ -141,18 +141,9 @@ def test_native_core_streams_are_the_python_firmwares_with_several_stations(run)
                           seed=run.seed, rates_hz=run.rates_hz, dark=((run.stations[-1], 9.0, 13.0),))
     kw = dict(sensor_count=SENSORS, device_id=7, seed=run.seed, nominal_rotor_hz=15.0, trace=True)
     python, native = Board(config, native=False, **kw), native_board(config, **kw)
-    pending = command_schedule(STATIONS_S, 1)
     decoder = protocol.Decoder()
-    messages, i = [], 0
-    for until in range(STEP_PS, STATIONS_S * 10**12 + 1, STEP_PS):
-        while pending and pending[0][0] < until:
-            t, _, data = pending.pop(0)
-            python.write(t, data)
-            native.write(t, data)
-        chunk = []
-        while i < len(edges) and edges[i].time_ps < until:
-            chunk.append(edges[i])
-            i += 1
+    messages = []
+    for until, chunk in lockstep((python, native), edges, command_schedule(STATIONS_S, 1), STATIONS_S, STEP_PS):
         want, got = python.advance(until, chunk), native.advance(until, chunk)
         assert got == want, f"the streams part before {until} ps: {first_difference(want, got)}"
         assert native.take_frame_trace() == python.take_frame_trace(), f"the frame traces part before {until} ps"

@@ -34,7 +34,7 @@ from firmware_model.chip import Chip
 from firmware_model.firmware import Firmware
 from firmware_model.native import board_engine
 from firmware_model.native.board_engine import STATE, available
-from tests.helpers.native_core import command_schedule, dozen, python_state, world_table
+from tests.helpers.native_core import command_schedule, dozen, lockstep, python_state, world_table
 from tests.helpers.stations_edges import station_edges
 
 pytestmark = pytest.mark.skipif(not available(), reason="the native board engine is not built "
@@ -208,18 +208,9 @@ def test_free_running_stations(count, rates):
     edges = station_edges(sharing="free-running", stations=stations, duration_s=15, sensors=6, seed=35 + count,
                           rates_hz=rates, dark=((stations[-1], 5.0, 8.0),))
     python, native = pair(config, sensor_count=6, device_id=3, seed=35, nominal_rotor_hz=15.0, trace=True)
-    pending = command_schedule(15, 1)
-    totals, i, messages = Totals(), 0, []
+    totals, messages = Totals(), []
     decoder = protocol.Decoder()
-    for until in range(STEP_PS, 15 * 10**12 + 1, STEP_PS):
-        while pending and pending[0][0] < until:
-            t, _, data = pending.pop(0)
-            python.write(t, data)
-            native.write(t, data)
-        chunk = []
-        while i < len(edges) and edges[i].time_ps < until:
-            chunk.append(edges[i])
-            i += 1
+    for until, chunk in lockstep((python, native), edges, command_schedule(15, 1), 15, STEP_PS):
         for _, data in step_both(python, native, until, chunk, totals):
             messages += decoder.feed(data)
     assert_same_state(python, native)

@@ -76,6 +76,21 @@ def world_table(preset: str, twelve: str) -> dict:
     return table
 
 
+def lockstep(boards, edges: list, commands: list, duration_s: int, step_ps: int):
+    """Steps of boards driven together on one object's time-ordered ``edges``: before each step's
+    (until, edges) is yielded, every command (time ps, _, bytes) due before it is written to every board."""
+    pending, i = list(commands), 0
+    for until in range(step_ps, duration_s * 10**12 + 1, step_ps):
+        while pending and pending[0][0] < until:
+            t, _, data = pending.pop(0)
+            for b in boards:
+                b.write(t, data)
+        first = i
+        while i < len(edges) and edges[i].time_ps < until:
+            i += 1
+        yield until, edges[first:i]
+
+
 def command_schedule(duration_s: int, objects: int) -> list[tuple[int, int, bytes]]:
     """(time ps, object, bytes): one item every 0.7 s per object, cycling through every kind of command."""
     seq = iter(range(1, 1 << 30))
