@@ -110,7 +110,9 @@ def rows(repeats: int = 3) -> list[dict]:
                 "native_world_firmware_uart_rtf": round(duration / native_cpu, 1),
                 "native_firmware_us_per_edge": round((native_cpu - world_cpu) / edges * 1e6, 2),
                 "native_board_ms_per_object_s": round((native_cpu - world_cpu) / duration / n * 1e3, 3),
-                "native_speedup": round((python_cpu - world_cpu) / max(native_cpu - world_cpu, 1e-9), 1),
+                # None: the board's share is below the world's run-to-run noise (the subtraction went negative)
+                "native_speedup": (round((python_cpu - world_cpu) / (native_cpu - world_cpu), 1)
+                                   if native_cpu > world_cpu else None),
             })
         out.append(row)
     return out
@@ -124,7 +126,8 @@ def main() -> None:
     for r in table:
         if "native_speedup" in r:
             c_rtf = f"{r['native_world_firmware_uart_rtf']:12.1f}"
-            c_ms, c_x = f"{r['native_board_ms_per_object_s']:13.3f}", f"{r['native_speedup']:9.1f}x"
+            c_ms = f"{r['native_board_ms_per_object_s']:13.3f}" if r["native_speedup"] else f"{'< noise':>13}"
+            c_x = f"{r['native_speedup']:9.1f}x" if r["native_speedup"] else f"{'-':>10}"
         else:
             c_rtf, c_ms, c_x = f"{'-':>12}", f"{'-':>13}", f"{'-':>10}"
         print(f"{r['objects']:7d} {r['edges_per_emulated_s']:8d} {r['world_rtf']:10.1f} "
