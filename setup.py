@@ -2,8 +2,8 @@
 
 Each layer that has one keeps its C and its cffi builder in its own ``native/`` folder and lists the
 builder here. A native part is optional: with no C compiler (or a failed build) the install goes on
-with a warning and the pure-Python code runs, giving the same bytes (each native part's tests say
-how that is checked). Configuration stays in pyproject.toml; this file only adds the builds.
+with a warning and the pure-Python code runs: the boards give the same bytes, the host's tracker poses
+equal to 1e-9 (numpy sums in its own order; each native part's tests say how that is checked). Configuration stays in pyproject.toml; this file only adds the builds.
 """
 import sys
 
@@ -24,7 +24,7 @@ class OptionalBuildExt(build_ext):
             super().build_extension(ext)
         except Exception as error:  # a missing compiler raises from distutils, setuptools or the OS
             print(f"warning: the native part {ext.name} was not built ({error}); its pure-Python code runs "
-                  f"instead, with the same results, more slowly", file=sys.stderr)
+                  f"instead, more slowly (the same board bytes; host poses equal to 1e-9)", file=sys.stderr)
 
 
 setup(cffi_modules=NATIVE, cmdclass={"build_ext": OptionalBuildExt})
