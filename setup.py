@@ -3,7 +3,8 @@
 Each layer that has one keeps its C and its cffi builder in its own ``native/`` folder and lists the
 builder here. A native part is optional: with no C compiler (or a failed build) the install goes on
 with a warning and the pure-Python code runs: the boards give the same bytes, the host's tracker poses
-equal to 1e-9 (numpy sums in its own order; each native part's tests say how that is checked). Configuration stays in pyproject.toml; this file only adds the builds.
+equal to 1e-9 (numpy sums in its own order; each native part's tests say how that is checked).
+Configuration stays in pyproject.toml; this file only adds the builds.
 """
 import sys
 
