@@ -24,7 +24,8 @@ from .pacer import RealTimePacer
 from .rig import Rig
 from .workers import ProcessBlocks
 
-STEP_PS = 20_000_000_000  # 20 ms of emulated time per loop step; results do not depend on it (every stage runs event to event)
+STEP_PS = 20_000_000_000  # 20 ms of emulated time per loop step. Every stage runs event to event, so results do not
+                          # depend on it, except that a host command sent mid-run reaches its board at the step's end
 
 
 @dataclass(frozen=True)

@@ -34,7 +34,9 @@ def test_the_low_latency_baud_is_within_the_uart_tolerance():
     # 72e6 / (16 · 3 · 13/8) = 72e6 / 78 = 923 076.9 baud, 0.160 % above 921 600 (tolerance 2 %)
     table = tomllib.loads(preset_text("low-latency"))
     assert table["board"]["baud"] == 921600
-    assert abs(72e6 / 78 / 921600 - 1 - 0.0016026) < 1e-6
+    divider = load_rig(preset="low-latency").board.uart_divider()   # what the board's UART really gives
+    assert float(divider.actual_baud) == pytest.approx(72e6 / 78, rel=1e-12)
+    assert divider.error == pytest.approx(72e6 / 78 / 921600 - 1) and abs(divider.error) < 0.02
 
 
 def test_a_per_crossing_pose_is_scored_from_its_own_crossing():
