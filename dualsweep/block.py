@@ -95,6 +95,7 @@ class BlockStep:
     objects: list[ObjectStep]
     stats: list[PipelineStats] = field(default_factory=list)   # each object's host counters after the step
     devices: list[tuple[int, ...]] = field(default_factory=list)  # each pipeline's device ids so far
+    quiet: bool = False   # every host is quiet (HostPipeline.quiet): it will send its board nothing more
 
 
 class ObjectBlock:
@@ -154,7 +155,7 @@ class ObjectBlock:
         if self.compact:
             crossings = [CrossingTime(c.time_ps, c.object_id, c.station, c.axis, c.sensor) for c in crossings]
         return BlockStep(crossings, objects, [p.stats for p in self.pipelines],
-                         [tuple(p.devices) for p in self.pipelines])
+                         [tuple(p.devices) for p in self.pipelines], all(p.quiet for p in self.pipelines))
 
     def _send(self, index: int, data: bytes, time_ps: int) -> None:
         if not data:

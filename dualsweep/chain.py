@@ -77,16 +77,18 @@ class Chain:
         self.boards[index].write(time_ps, data)
 
 
-def steps(chain: Chain, end_ps: int | None, step_ps: int, pacer: RealTimePacer | None = None,
+def steps(chain: Chain, end_ps: int | None, step_ps: int | Callable[[], int], pacer: RealTimePacer | None = None,
           wait: Callable[[float], object] = time.sleep, stop: Callable[[], bool] = lambda: False) -> Iterator[int]:
-    """The times to advance ``chain`` to, ``step_ps`` apart, up to ``end_ps`` (None: until ``stop()``).
+    """The times to advance ``chain`` to, ``step_ps`` apart (or what ``step_ps()`` says before each step), up
+    to ``end_ps`` (None: until ``stop()``).
 
     Paced, each is given once the wall clock has reached the chain's present, so the step's packets can
     be delivered at their own arrival times; a chain behind the wall clock catches up in one longer step.
     """
     while (end_ps is None or chain.now_ps < end_ps) and not stop():
-        target = chain.now_ps + step_ps
+        size = step_ps() if callable(step_ps) else step_ps
+        target = chain.now_ps + size
         if pacer is not None:
             pacer.wait_until(chain.now_ps, wait)
-            target = max(target, pacer.now_ps() // step_ps * step_ps)
+            target = max(target, pacer.now_ps() // size * size)
         yield target if end_ps is None else min(target, end_ps)

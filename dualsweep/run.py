@@ -24,8 +24,14 @@ from .pacer import RealTimePacer
 from .rig import Rig
 from .workers import ProcessBlocks
 
-STEP_PS = 20_000_000_000  # 20 ms of emulated time per loop step. Every stage runs event to event, so results do not
-                          # depend on it, except that a host command sent mid-run reaches its board at the step's end
+# Every stage runs event to event, so results do not depend on the loop's step, except that a host command
+# reaches its board at the end of the step it was sent in (the board has run to there). So the loop steps
+# 20 ms while any host may still send (connecting, waiting for a reply or a DeviceInfo), and 0.2 s once
+# every host is quiet: a step has fixed costs in every stage, and caches stay warm through a longer one.
+# A host that speaks again inside a long step (a new board on its link) is answered at that step's end.
+# Paced runs keep 20 ms: their poses reach the listeners (the live view) a step at a time.
+STEP_PS = 20_000_000_000
+QUIET_STEP_PS = 200_000_000_000
 
 
 @dataclass(frozen=True)
@@ -75,6 +81,7 @@ class RigRun:
         self._block: ObjectBlock | None = None
         self._workers: ProcessBlocks | None = None
         self._asked: int | None = None   # the step the workers were asked for ahead, not yet taken
+        self._quiet = False              # every host quiet after the last step (BlockStep.quiet)
         if workers > 1 and len(rig.world.objects) > 1:
             # every block's bytes come back only if someone listens to them: they are most of a step's data
             self._workers = ProcessBlocks(rig, workers, trace=self._traced, keep_bytes=True)
@@ -123,9 +130,9 @@ class RigRun:
         """Each object's host pipeline's device ids as of the last step."""
         return self._devices
 
-    def step(self, until_ps: int, next_ps: int | None = None) -> list:
-        """Advance everything to ``until_ps``; returns the scored poses (PoseRecord) produced. ``next_ps``:
-        the step after this one, if known, which workers start on while this one is scored."""
+    def step(self, until_ps: int, ahead_to: int | None = None) -> list:
+        """Advance everything to ``until_ps``; returns the scored poses (PoseRecord) produced. ``ahead_to``:
+        the run's end, if the steps are unpaced, so workers start on the next step while this one is scored."""
         if self._workers is None:
             blocks = [self._block.step(until_ps)]
         else:
@@ -133,9 +140,10 @@ class RigRun:
                 self._workers.send(until_ps)
             blocks = self._workers.receive()
             self._asked = None
-            if next_ps is not None and next_ps > until_ps:
-                self._workers.send(next_ps)
-                self._asked = next_ps
+        self._quiet = all(b.quiet for b in blocks)
+        if self._workers is not None and ahead_to is not None and ahead_to > until_ps:
+            self._asked = min(until_ps + self.step_ps(), ahead_to)
+            self._workers.send(self._asked)
         self.now_ps = until_ps
         evaluator = self.evaluator
         if len(blocks) == 1:
@@ -143,19 +151,26 @@ class RigRun:
         else:  # in the time order one world gives (objects apart, each block's are its own objects')
             evaluator.add_crossings(list(heapq.merge(*(b.crossings for b in blocks),
                                                      key=lambda c: (c.time_ps, c.object_id, c.sensor))))
-        produced = []  # PoseRecords
-        poses = []     # the host's PoseOutputs
+        chunks = []    # (arrival ps, object index, HostChunk) of every object
         for block in blocks:
             for obj in block.objects:
                 if self._traced:
                     evaluator.add_frame_trace(obj.index, obj.frame_trace)
-                for chunk in obj.chunks:
-                    for listener in self.byte_listeners:
-                        listener(obj.index, chunk.arrival_ps, chunk.data)
-                    outputs = unpack_outputs(chunk.outputs) if self._workers else chunk.outputs
-                    poses += outputs
-                    for out, t_ps in zip(outputs, chunk.times_ps):
-                        produced.append(evaluator.add_pose(out, chunk.arrival_ps, chunk.host_s, t_ps))
+                chunks += [(chunk.arrival_ps, obj.index, chunk) for chunk in obj.chunks]
+        if len(blocks) > 1 or len(blocks[0].objects) > 1:
+            # in arrival order across the objects (stable: each object's own order kept), so the running
+            # figures are summed in one order whatever the steps' lengths and the workers' split
+            chunks.sort(key=lambda item: item[:2])
+        produced = []  # PoseRecords
+        poses = []     # the host's PoseOutputs
+        for arrival_ps, index, chunk in chunks:
+            for listener in self.byte_listeners:
+                listener(index, arrival_ps, chunk.data)
+            outputs = unpack_outputs(chunk.outputs) if self._workers else chunk.outputs
+            poses += outputs
+            for out, t_ps in zip(outputs, chunk.times_ps):
+                produced.append(evaluator.add_pose(out, arrival_ps, chunk.host_s, t_ps))
+        for block in blocks:
             first = block.objects[0].index if block.objects else 0
             self._stats[first:first + len(block.stats)] = block.stats
             self._devices[first:first + len(block.devices)] = block.devices
@@ -164,6 +179,10 @@ class RigRun:
         for listener in self.pose_listeners:
             listener(poses)
         return produced
+
+    def step_ps(self) -> int:
+        """The next step's length: long once every host is quiet, unless paced (see QUIET_STEP_PS)."""
+        return QUIET_STEP_PS if self._quiet and self.pacer is None else STEP_PS
 
     def write(self, index: int, time_ps: int, data: bytes) -> None:
         """Host-to-board bytes for object ``index``'s board (workers = 1)."""
@@ -191,9 +210,9 @@ class RigRun:
                 self._block.pacer = self.pacer
         progress = Progress(duration_s=self.options.duration_s)
         next_report = 0.0
-        for until_ps in steps(self, end_ps, STEP_PS, self.pacer, stop=stop):
+        for until_ps in steps(self, end_ps, self.step_ps, self.pacer, stop=stop):
             # unpaced, the next step is known (steps' own rule), so workers can start it now
-            self.step(until_ps, None if self.pacer else min(until_ps + STEP_PS, end_ps))
+            self.step(until_ps, None if self.pacer else end_ps)
             wall = time.perf_counter() - wall0
             if on_progress and (wall >= next_report or self.now_ps >= end_ps):
                 next_report = wall + 0.2

@@ -64,7 +64,7 @@ class Quantiles:
         if not self.count:
             return math.nan
         if self._values is not None:
-            return float(np.percentile(np.frombuffer(self._values, float), q))
+            return linear_percentile(np.frombuffer(self._values, float), q)
         rank = q / 100 * (self.count - 1)
         seen = self._zeros
         if rank < seen:
@@ -80,6 +80,27 @@ class Quantiles:
     def median(self) -> float:
         """The 50th percentile."""
         return self.percentile(50)
+
+
+def linear_percentile(values: np.ndarray, q: float) -> float:
+    """numpy's ``percentile(values, q)`` (method 'linear'), to the bit, for a non-empty 1-D array. Its own
+    steps, because numpy's partition step calls ``np.unique``, whose first call imports numpy.ma (~25 ms,
+    a quarter of a 10 s run's loop)."""
+    ordered = np.sort(values)   # NaNs last, as numpy's partition leaves them
+    n = len(ordered)
+    if math.isnan(ordered[-1]):
+        return math.nan
+    virtual = (n - 1) * (q / 100)
+    if virtual >= n - 1:
+        return float(ordered[-1])
+    if virtual < 0:
+        return float(ordered[0])
+    below = math.floor(virtual)
+    gamma = virtual - below
+    low, high = float(ordered[below]), float(ordered[below + 1])
+    diff = high - low
+    # numpy's _lerp: from the nearer end, so a gamma near 1 gives high exactly
+    return high - diff * (1 - gamma) if gamma >= 0.5 else low + diff * gamma
 
 
 class DecimatedSample:

@@ -319,6 +319,13 @@ class HostPipeline:
         data, self._outgoing = bytes(self._outgoing), bytearray()
         return data
 
+    @property
+    def quiet(self) -> bool:
+        """Whether the pipeline will send nothing more unless a new board appears: it has heard from its
+        boards, none of its commands waits for a reply, and every known board has sent its DeviceInfo."""
+        return (bool(self.devices) and not self.session.pending and not self._outgoing
+                and all(d.info is not None for d in self.devices.values() if d.constellation is not None))
+
     def take_events(self) -> list[HostEvent]:
         """Events since the last call, oldest first; clears them."""
         events, self._events = self._events, []

@@ -10,7 +10,7 @@ import pytest
 from dualsweep.evaluation import KEEP_PAST_PS
 from dualsweep.rig import load_rig
 from dualsweep.run import RigRun, RunOptions
-from dualsweep.running_stats import DecimatedSample, Quantiles
+from dualsweep.running_stats import DecimatedSample, Quantiles, linear_percentile
 
 
 def test_what_the_evaluator_holds_does_not_grow_with_the_run():
@@ -56,6 +56,16 @@ def test_quantiles_are_exact_then_within_their_bin_width(q):
     truth = np.percentile(values, q)
     assert abs(binned.percentile(q) - truth) <= 2e-3 * truth  # 0.1 % bins, linear interpolation vs inside one
     assert math.isnan(Quantiles().median())
+
+
+@pytest.mark.parametrize("n", [1, 2, 3, 7, 100, 1001])
+def test_the_percentile_is_numpys_to_the_bit(n):
+    # numpy itself is the oracle: every q that makes the interpolation weight 0, 0.5, near 0 or 1, or odd
+    rng = np.random.default_rng(n)
+    for values in (rng.lognormal(-5, 1.0, n), np.round(rng.uniform(0, 3, n)), np.full(n, 0.25)):
+        for q in [0, 100, 50, 25, 75, 12.5, 99.9, 0.1, 33.3, 66.7, 1e-9, 100 - 1e-9, *rng.uniform(0, 100, 20)]:
+            assert linear_percentile(values, q) == np.percentile(values, q), (n, q)
+    assert math.isnan(linear_percentile(np.array([1.0, math.nan, 2.0]), 10))
 
 
 def test_the_decimated_sample_stays_small_and_spread():
