@@ -27,9 +27,10 @@ ROOT = HERE.parent
 sys.path.insert(0, str(ROOT))
 
 # (objects, emulated seconds, worker processes): a few wall seconds each. 100 objects run 5 s: the world
-# computes its light a few revolutions ahead, which a 1 s run pays without the seconds that use it.
-CASES = ((1, 10.0, 1), (10, 5.0, 1), (100, 5.0, 1), (100, 5.0, 2))
-GOALS = {(1, 1): "≥ 200x", (100, 2): "≥ 1x"}
+# computes its light a few revolutions ahead, which a 1 s run pays without the seconds that use it. One
+# object also runs 60 s: a 10 s run's figure includes its start (the first light, the host's first solves).
+CASES = ((1, 10.0, 1), (1, 60.0, 1), (10, 5.0, 1), (100, 5.0, 1), (100, 5.0, 2))
+GOALS = {(1, 10.0, 1): "≥ 200x", (100, 5.0, 1): "≥ 1x"}
 PIPELINE_LINE = re.compile(r"^pipeline, filter\s+([\d,]+)\s", re.M)
 
 
@@ -96,7 +97,7 @@ def process_rows(runs: int, baseline: Path | None) -> list[dict]:
                                + (f", {workers} workers" if workers > 1 else ""),
                      "median": f"{rtf:.2f}x real time" if rtf < 10 else f"{rtf:.1f}x real time",
                      "baseline": (f"{old_rtf:.2f}x" if old_rtf < 10 else f"{old_rtf:.1f}x") if old else "—",
-                     "ratio": _ratio(rtf, old_rtf), "goal": GOALS.get((objects, workers), ""),
+                     "ratio": _ratio(rtf, old_rtf), "goal": GOALS.get((objects, duration, workers), ""),
                      "note": f"loop {1e3 / rtf / objects:.2f} ms per object-second; process wall {per:.1f} s; "
                              f"peak RSS {max(r['peak_mib'] for r in mine):.0f} MiB"
                              + (f" + {max(r['worker_mib'] for r in mine):.0f} MiB per worker" if workers > 1 else "")})

@@ -329,8 +329,10 @@ class Evaluator:
             rot_true, p_true = self.world.poses_at(objects[0], batch.times_ps)
         else:
             rot_true, p_true = np.empty((n, 3, 3)), np.empty((n, 3))
-            for object_id in set(objects):
-                rows = [i for i, o in enumerate(objects) if o == object_id]
+            rows_of: dict[int, list[int]] = defaultdict(list)   # one pass: a batch holds every object's poses
+            for i, object_id in enumerate(objects):
+                rows_of[object_id].append(i)
+            for object_id, rows in rows_of.items():
                 rot_true[rows], p_true[rows] = self.world.poses_at(object_id, [batch.times_ps[i] for i in rows])
         stations = [self._station_position.get(r.station, _ORIGIN) for r in records]
         if n < SMALL_BATCH:
