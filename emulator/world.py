@@ -44,7 +44,7 @@ STREAM_LASER, STREAM_BLINKER, STREAM_FRONT_END, STREAM_TRAJECTORY = 21, 22, 23, 
 _SOURCES = 3  # per station: two rotors and the blinker deposit light for each chunk
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class Crossing:
     """Ground truth of one fan passing one sensor (whether or not light reached the photodiode; a laser
     switched off outside its station's turns under time division makes none)."""
@@ -237,15 +237,15 @@ def _make_edges(*columns: list) -> list[Edge]:
     return edges
 
 
+# As for edges: each field's slot set straight, a column at a time (the same fields, in order).
+_CROSSING_SETTERS = tuple(getattr(Crossing, name).__set__ for name in _CROSSING_FIELDS)
+
+
 def _make_crossings(*columns: list) -> list[Crossing]:
-    # Filled in directly: a frozen dataclass's __init__ sets each field through object.__setattr__,
-    # which costs more than the rest of the world per crossing. The same fields, in order.
-    new, out = object.__new__, []
-    for values in zip(*columns):
-        crossing = new(Crossing)
-        crossing.__dict__.update(zip(_CROSSING_FIELDS, values))
-        out.append(crossing)
-    return out
+    crossings = list(map(object.__new__, repeat(Crossing, len(columns[0]))))
+    for set_field, column in zip(_CROSSING_SETTERS, columns):
+        deque(map(set_field, crossings, column), 0)
+    return crossings
 
 
 class _Light:
