@@ -61,6 +61,49 @@ class Chunk:
         return 2 * np.pi / (period.reshape(shape) * (1 + angle_error_slope(coef, angle)))
 
 
+class ChunkBatch:
+    """Consecutive chunks of one station side by side, row after row (each chunk's K revolutions), so
+    that one numpy call covers them all. Each row keeps its own chunk's origin and offsets, so every
+    element has the bits it has in its chunk alone; what is not elementwise (the laser's on-times, a
+    search in one chunk's zeros) stays per chunk."""
+
+    def __init__(self, chunks: list):
+        """`chunks`: one station's consecutive chunks, each of the same K revolutions."""
+        self.chunks = chunks
+        self.K = len(chunks[0].period[0])
+        first = chunks[0]
+        if len(chunks) == 1:
+            self.origin_rows = np.full(self.K, float(first.origin))
+            self.stacked = first
+            return
+        self.origin_rows = np.repeat(np.array([float(ch.origin) for ch in chunks]), self.K)
+        # Each rotor's zero offsets of the chunks' revolutions, plus a last entry that time_of_angle
+        # and angle_rate never read: the stacked arrays serve Chunk's own formulas.
+        zero = tuple(np.concatenate([ch.zero[r][:-1] for ch in chunks] + [chunks[-1].zero[r][-1:]]) for r in (0, 1))
+        period = tuple(np.concatenate([ch.period[r] for ch in chunks]) for r in (0, 1))
+        coef = tuple(np.concatenate([ch.coef[r] for ch in chunks]) for r in (0, 1))
+        self.stacked = Chunk(first.index, first.first, 0, zero, period, coef, first.sync, first.bit)
+
+    def time_of_angle(self, rotor: int, angle: np.ndarray) -> np.ndarray:
+        """Chunk.time_of_angle of every row (its own chunk's offsets, ps): angle (B K, ...)."""
+        return self.stacked.time_of_angle(rotor, angle)
+
+    def angle_rate(self, rotor: int, angle: np.ndarray) -> np.ndarray:
+        """Chunk.angle_rate of every row (rad/ps)."""
+        return self.stacked.angle_rate(rotor, angle)
+
+    def start_offsets(self, rotor: int) -> np.ndarray:
+        """(B K,) each revolution's zero offset from its own chunk's origin (ps)."""
+        return self.stacked.zero[rotor][:-1]
+
+    def lasers_on(self, t: np.ndarray) -> np.ndarray | bool:
+        """Chunk.lasers_on of each chunk's rows of t (B K, ...)."""
+        if len(self.chunks) == 1 or self.chunks[0].active is None:
+            return self.chunks[0].lasers_on(t)
+        K = self.K
+        return np.concatenate([ch.lasers_on(t[j * K:(j + 1) * K]) for j, ch in enumerate(self.chunks)])
+
+
 def _harmonic_terms(coef, angle):
     h = np.arange(1, HARMONICS + 1)
     shape = (coef.shape[0],) + (1,) * (angle.ndim - 1) + (HARMONICS,)
@@ -130,6 +173,7 @@ class Timeline:
         self._raw: dict[int, dict] = {}
         self._chunks: dict[int, Chunk] = {}
         self._next_raw = 0
+        self.keep = 2   # chunks kept before the newest (the world raises it for batches of chunks)
 
     def _draw_raw(self, c: int) -> dict:
         """Per-revolution random state for chunk c (drawn strictly in chunk order)."""
@@ -181,15 +225,16 @@ class Timeline:
                    (z1[:-1] + raw["jitter"][:, 0], z2[:-1] + raw["jitter"][:, 1]), bits,
                    int(nxt["z_int"][0]), active)
         self._chunks[c] = ch
-        _forget_before(self._chunks, self._raw, c)
+        _forget_before(self._chunks, self._raw, c, self.keep)
         return ch
 
 
-def _forget_before(chunks: dict, raw: dict, c: int) -> None:
-    """Keep the chunks a front end may still ask for (c - 2 on) and the draws the next chunk needs."""
-    for old in [k for k in chunks if k < c - 2]:
+def _forget_before(chunks: dict, raw: dict, c: int, keep: int) -> None:
+    """Keep the chunks producers may still ask for (c - keep on: a batch of chunks is asked for by each
+    of a station's producers in turn) and the draws those need."""
+    for old in [k for k in chunks if k < c - keep]:
         del chunks[old]
-    for old in [k for k in raw if k < c - 1]:
+    for old in [k for k in raw if k < c - keep + 1]:
         del raw[old]
 
 
@@ -210,6 +255,7 @@ class LockedTimeline:
         self._raw: dict[int, dict] = {}
         self._chunks: dict[int, Chunk] = {}
         self._next_raw = 0
+        self.keep = 2   # chunks kept before the newest (the world raises it for batches of chunks)
 
     def _draw_raw(self, c: int) -> dict:
         while self._next_raw <= c:
@@ -236,5 +282,5 @@ class LockedTimeline:
         ch = Chunk(c, m.first, m.origin, (z1, z2), (np.diff(z1), np.diff(z2)), tuple(raw["coef"]),
                    (z1[:-1] + raw["jitter"][:, 0], z2[:-1] + raw["jitter"][:, 1]), bits, m.next_origin, active)
         self._chunks[c] = ch
-        _forget_before(self._chunks, self._raw, c)
+        _forget_before(self._chunks, self._raw, c, self.keep)
         return ch

@@ -35,9 +35,13 @@ from protocol import sync_code as sync
 from . import frontend, optics, trajectory
 from .config import BaseStationConfig, ImperfectionsConfig, Sharing, WorldConfig
 from .edges import Edge
-from .timeline import LockedTimeline, Timeline
+from .timeline import ChunkBatch, LockedTimeline, Timeline
 
 REVS_PER_CHUNK = 64
+# Producers make up to this many sensor-revolutions (chunks x revolutions x sensor columns) in one
+# batch of chunks: a few objects' chunks are small arrays, whose numpy calls cost more in overhead
+# than in arithmetic; many objects' are large already (a batch of one chunk).
+BATCH_SENSOR_REVS = 4096
 # Pulses of a later chunk can begin at most this much before its first zero (sync rise, jitter).
 GUARD_PS = 5_000_000_000
 STREAM_LASER, STREAM_BLINKER, STREAM_FRONT_END, STREAM_TRAJECTORY = 21, 22, 23, 24
@@ -301,6 +305,16 @@ class World:
         # (a merged pulse carried over from the step before: well under a revolution).
         self._ahead_ps = 2 * GUARD_PS + self.rotor_period_ps
         self._lead_ps = int((2 * REVS_PER_CHUNK + 2) * 1e12 / config.rotor_rate_hz * 1.05)
+        # Batches of chunks only when every station's chunks are station 0's (a free-running station's
+        # producers interleave with station 0's chunk by chunk, and their crossings' hand-out order
+        # with them). The rotors' crossings of a batch are added chunk by chunk, station by station,
+        # rotor by rotor, as chunk-at-a-time producers would add them (ties keep that order).
+        columns = max(len(self._col_object), 1)
+        self._batch_max = (max(1, BATCH_SENSOR_REVS // (REVS_PER_CHUNK * columns))
+                           if all(st.aligned for st in self.stations) else 1)
+        for st in self.stations:
+            st.timeline.keep = self._batch_max + 2
+        self._crossing_parts: dict[int, list] = {}
         self._edges = _Pending(_EDGE_FIELDS, _make_edges)
         self._crossings = _Pending(_CROSSING_ROWS, _make_crossings)
         self._taken: list[Crossing] = []
@@ -401,21 +415,31 @@ class World:
             # once), so none runs ahead of the chunks its timeline still holds.
             yield self.env.timeout(0)
 
+    def _batch_size(self, c: int) -> int:
+        """How many chunks from chunk c every producer makes at once: 1, 1, 2, 4, ... up to the most
+        (a short run pays for little light it never reaches), the same boundaries for all producers."""
+        return min(self._batch_max, max(c, 1))
+
+    def _batch(self, st: _Station, c: int) -> ChunkBatch:
+        return ChunkBatch([st.timeline.chunk(c + j) for j in range(self._batch_size(c))])
+
     def _rotor(self, st: _Station, axis: int):
         c = 0
         while True:
             yield from self._producer_schedule(st, (st.slot, axis), c)
-            ch = st.timeline.chunk(c)
-            self._deposit(st, ch, self._laser_chunk(st, axis, ch))
-            c += 1
+            batch = self._batch(st, c)
+            for ch, light in zip(batch.chunks, self._laser_chunk(st, axis, batch)):
+                self._deposit(st, ch, light)
+            c += len(batch.chunks)
 
     def _blinker(self, st: _Station):
         c = 0
         while True:
             yield from self._producer_schedule(st, (st.slot, 2), c)
-            ch = st.timeline.chunk(c)
-            self._deposit(st, ch, self._sync_chunk(st, ch))
-            c += 1
+            batch = self._batch(st, c)
+            for ch, light in zip(batch.chunks, self._sync_chunk(st, batch)):
+                self._deposit(st, ch, light)
+            c += len(batch.chunks)
 
     def _front_ends(self):
         """Every sensor's front end, step by step (station 0's chunks): each sensor's noise comes from
@@ -430,7 +454,8 @@ class World:
         c = 0
         while True:
             yield self._ready_event(c)
-            ch_origin, ch_end, _ = self._steps[c]
+            del self._ready[c]
+            ch_origin, ch_end, _ = self._steps.pop(c)
             chunk_light = self._light.pop(c, {})
             shift = 0 if origin is None else origin - ch_origin
             origin = ch_origin
@@ -549,9 +574,7 @@ class World:
                                     chunk_origin - origin)
             if not chunk_light:
                 del self._light[c]
-            self._ready_event(c).succeed()
-            self._ready.pop(c - 2, None)  # every front end has taken chunks c - 2 and c - 1 by now
-            self._steps.pop(c - 3, None)
+            self._ready_event(c).succeed()   # the front end forgets it and the step when it takes them
             self._next_release = c + 1
 
     # ------------------------------------------------------------------------------ the physics
@@ -595,15 +618,17 @@ class World:
         parts = parts if st.identity else [st.to_station(v, direction) for v in parts]
         return parts[0] if len(parts) == 1 else np.concatenate(parts, axis=1)
 
-    def _solve_crossings(self, st: _Station, axis: int, ch, center: np.ndarray, tilt: float):
-        """Rotor angles (K, columns) where the fan plane meets each moving sensor: the root of
+    def _solve_crossings(self, st: _Station, axis: int, batch: ChunkBatch, center: np.ndarray, tilt: float):
+        """Rotor angles (B K, columns) where the fan plane meets each moving sensor: the root of
         n(a) . q(t(a)) = 0 (q in station st's frame, relative to the rotor's axis point `center`).
-        Every object iterates until its own sensors have converged, as it would alone."""
-        K = len(ch.period[axis])
-        t_mid = ch.zero[axis][:-1] + ch.period[axis] / 2
-        t_mid_s = (ch.origin + t_mid) * 1e-12
+        Every object iterates in each chunk until its own sensors there have converged, as it would
+        alone, one chunk at a time: a group (chunk, object) that has converged keeps its angles while
+        the others go on."""
+        K, B = batch.K, len(batch.chunks)
+        t_mid = batch.start_offsets(axis) + batch.stacked.period[axis] / 2
+        t_mid_s = (batch.origin_rows + t_mid) * 1e-12
         pos = self._to_station_each(st, [obj.sensors_at(t_mid_s)[0] for obj in self.objects])
-        angle = optics.plane_angle(pos - center, axis, tilt)   # (K, columns)
+        angle = optics.plane_angle(pos - center, axis, tilt)   # (B K, columns)
         ok = np.ones(angle.shape, bool)
         # Fixed-point iteration a <- angle(q(t(a))); it contracts by r = (sensor's angular speed seen
         # from the rotor) / (rotor's), and Aitken's extrapolation a + step / (1 - r), with r measured
@@ -618,25 +643,33 @@ class World:
         widths = [self._slices[k].stop - self._slices[k].start for k in active]
         previous = np.zeros(a.shape)
         step = None
+        frozen = np.zeros((B, len(active)), bool)   # (chunk, object) groups that have converged
+        origin_rows = batch.origin_rows[:, None]
         for _ in range(60):
-            t_s = (ch.origin + ch.time_of_angle(axis, a)) * 1e-12
+            t_s = (origin_rows + batch.time_of_angle(axis, a)) * 1e-12
             bounds = np.cumsum(widths)[:-1]
             parts = np.split(t_s, bounds, axis=1) if len(active) > 1 else [t_s]
             pos = self._to_station_each(st, [self.objects[k].positions_at_own_times(ts) for k, ts in zip(active, parts)])
             new = optics.plane_angle(pos - center, axis, tilt)
-            step = np.mod(new - a + np.pi, 2 * np.pi) - np.pi
-            ratio = np.divide(step, previous, out=np.zeros_like(step), where=np.abs(previous) > 1e-11)
+            new_step = np.mod(new - a + np.pi, 2 * np.pi) - np.pi
+            ratio = np.divide(new_step, previous, out=np.zeros_like(new_step), where=np.abs(previous) > 1e-11)
             ratio = np.where(np.abs(ratio) < 0.5, ratio, 0.0)
-            a = a + step / (1 - ratio)
-            previous = step
-            small = np.abs(step) < 1e-12   # 1e-12 rad of rotor turn is 0.01 ps at 15 Hz
-            done = ([bool(chunk.all()) for chunk in np.split(small, bounds, axis=1)] if len(active) > 1
-                    else [bool(small.all())])
-            if any(done):   # those objects have converged: their angles are final, all ok
-                done_cols = np.concatenate([np.full(w, d) for w, d in zip(widths, done)])
+            new_a = a + new_step / (1 - ratio)
+            if frozen.any():   # converged groups stay as they were when they converged
+                keep = np.repeat(np.repeat(frozen, widths, axis=1), K, axis=0)
+                a, previous, step = np.where(keep, a, new_a), np.where(keep, previous, new_step), np.where(keep, step, new_step)
+            else:
+                a, previous, step = new_a, new_step, new_step
+            small = (np.abs(step) < 1e-12).reshape(B, K, -1).all(axis=1)   # 1e-12 rad of rotor turn is 0.01 ps at 15 Hz
+            frozen = (np.stack([chunk.all(axis=1) for chunk in np.split(small, bounds, axis=1)], 1) if len(active) > 1
+                      else small.all(axis=1, keepdims=True))
+            done = frozen.all(axis=0).tolist()
+            if any(done):   # those objects have converged in every chunk: their angles are final, all ok
+                done_cols = np.repeat(done, widths)
                 angle[:, cols[done_cols]] = a[:, done_cols]
-                keep = ~done_cols
-                cols, a, previous, step = cols[keep], a[:, keep], previous[:, keep], step[:, keep]
+                keep_cols = ~done_cols
+                cols, a, previous, step = cols[keep_cols], a[:, keep_cols], previous[:, keep_cols], step[:, keep_cols]
+                frozen = frozen[:, [not d for d in done]]
                 active = [k for k, d in zip(active, done) if not d]
                 widths = [w for w, d in zip(widths, done) if not d]
                 if not active:
@@ -648,23 +681,23 @@ class World:
         ok[:, iterated] &= (found >= 0) & (found < 2 * np.pi)
         return angle, ok
 
-    def _laser_chunk(self, st: _Station, axis: int, ch) -> dict:
-        """Every object's laser light and crossings for one rotor's chunk, all objects' sensors side by
-        side: elementwise maths gives each element the bits it has alone, products and the pose per
-        object."""
+    def _laser_chunk(self, st: _Station, axis: int, batch: ChunkBatch) -> list[dict]:
+        """Every object's laser light for each chunk of a batch (per chunk: sensor -> light), and their
+        crossings; all objects' sensors side by side and the chunks row after row: elementwise maths
+        gives each element the bits it has alone, products and the pose per object, random draws per
+        object and chunk in the order of one chunk at a time."""
         rotor = st.config.azimuth_rotor if axis == 0 else st.config.elevation_rotor
         laser = self.config.laser
         imp = st.imp
         center, tilt = np.array(rotor.axis_offset_m), rotor.fan_tilt_rad
         center_room = st.to_room(center)
-        out = {}
         if not self.objects:
-            return out
-        K = len(ch.period[axis])
-        angle, ok = self._solve_crossings(st, axis, ch, center, tilt)
-        t = ch.time_of_angle(axis, angle)                                   # (K, columns) ps offsets
-        ok &= ch.lasers_on(t)       # time division: the laser is dark outside the station's turns
-        t_s = (ch.origin + t) * 1e-12
+            return [{} for _ in batch.chunks]
+        K = batch.K
+        angle, ok = self._solve_crossings(st, axis, batch, center, tilt)
+        t = batch.time_of_angle(axis, angle)                                # (B K, columns) ps offsets
+        ok &= batch.lasers_on(t)    # time division: the laser is dark outside the station's turns
+        t_s = (batch.origin_rows[:, None] + t) * 1e-12
         each = [obj.sensors_at_own_times(t_s[:, sl]) for obj, sl in zip(self.objects, self._slices)]
         pos_room = np.concatenate([e[0] for e in each], axis=1)
         pos = self._to_station_each(st, [e[0] for e in each])
@@ -673,14 +706,14 @@ class World:
         r = np.linalg.norm(q, axis=-1)
         cos_inc = -np.sum(nrm * q, -1) / r
         in_fan = optics.fan_elevation(angle, q, axis) <= laser.fan_half_angle_rad
-        # drop, reflection, its delay, its gain: fixed draws, from each object's own stream
-        u = np.concatenate([obj.laser_rng[st.slot][axis].random((4, K, obj.constellation.size))
-                            for obj in self.objects], axis=2)
+        # drop, reflection, its delay, its gain: fixed draws, from each object's own stream, chunk by chunk
+        u = np.concatenate([np.concatenate([obj.laser_rng[st.slot][axis].random((4, K, obj.constellation.size))
+                                            for _ in batch.chunks], axis=1) for obj in self.objects], axis=2)
         blocked = np.concatenate([self._blocked(obj, e[0], np.broadcast_to(center_room, e[0].shape), e[2], e[3])
                                   for obj, e in zip(self.objects, each)], axis=1)
         lit = ok & in_fan & (cos_inc >= self._cos_fov) & ~blocked & (u[0] >= imp.drop_probability)
         # How fast the fan's plane passes the (moving) sensor: ds/dt = -cos(tilt) (u . q) da/dt + n . v.
-        rate = ch.angle_rate(axis, angle)
+        rate = batch.angle_rate(axis, angle)
         speed = np.cos(tilt) * np.sum(optics.central_ray(angle, axis) * q, -1) * rate       # m/ps
         moving = [k for k, obj in enumerate(self.objects) if not obj.trajectory.is_static]
         if moving:
@@ -696,54 +729,85 @@ class World:
         sigma = np.hypot(sigma_light, self._sigma_amp_ps)
         amp = (self._gain * optics.peak_irradiance(r, laser.power_w, laser.fan_half_angle_rad, w)
                * np.maximum(cos_inc, 0) * sigma_light / sigma)
-        n_cols = len(self._col_object)
-        order = self._object_major(K)
-        idx = order[ok.ravel()[order]]
-        col = idx % n_cols
-        self._crossings.add(time=ch.origin + np.rint(t.ravel()[idx]).astype(np.int64), object=self._col_object[col],
-                            sensor=self._col_sensor[col], axis=np.full(len(idx), axis),
-                            angle=self._true_angle(pos.reshape(-1, 3)[idx], axis), position=pos_room.reshape(-1, 3)[idx],
-                            lit=lit.ravel()[idx], station=np.full(len(idx), st.config.station_id))
         refl = lit & (u[1] < imp.reflection_probability)
         lo, hi = imp.reflection_delay_s
         delay = (lo + (hi - lo) * u[2]) * 1e12
         glo, ghi = imp.reflection_gain
         gain = glo + (ghi - glo) * u[3]
-        for j, (oid, s) in enumerate(zip(self._col_object.tolist(), self._col_sensor.tolist())):
-            m, mr = lit[:, j], refl[:, j]
-            gauss = [(t[m, j], sigma[m, j], amp[m, j])]
-            if mr.any():
-                gauss.append((t[mr, j] + delay[mr, j], sigma[mr, j], amp[mr, j] * gain[mr, j]))
-            out[(oid, s)] = (gauss, [])
+        n_cols = len(self._col_object)
+        order = self._object_major(K)
+        keys = list(zip(self._col_object.tolist(), self._col_sensor.tolist()))
+        pos = pos.reshape(-1, 3)
+        pos_room = pos_room.reshape(-1, 3)
+        out = []
+        for j, ch in enumerate(batch.chunks):
+            rows = slice(j * K, (j + 1) * K)
+            t_j, lit_j = t[rows], lit[rows]
+            idx = order[ok[rows].ravel()[order]]
+            col = idx % n_cols
+            at = idx + j * K * n_cols    # the same rows of the whole batch's flat arrays
+            self._add_crossings(
+                (j, st.slot, axis), batch.chunks[0].index, 2 * len(self.stations), time=ch.origin + np.rint(t_j.ravel()[idx]).astype(np.int64),
+                object=self._col_object[col], sensor=self._col_sensor[col], axis=np.full(len(idx), axis),
+                angle=self._true_angle(pos[at], axis), position=pos_room[at],
+                lit=lit_j.ravel()[idx], station=np.full(len(idx), st.config.station_id))
+            sigma_j, amp_j, refl_j, delay_j, gain_j = sigma[rows], amp[rows], refl[rows], delay[rows], gain[rows]
+            light = {}
+            for c, key in enumerate(keys):
+                m, mr = lit_j[:, c], refl_j[:, c]
+                gauss = [(t_j[m, c], sigma_j[m, c], amp_j[m, c])]
+                if mr.any():
+                    gauss.append((t_j[mr, c] + delay_j[mr, c], sigma_j[mr, c], amp_j[mr, c] * gain_j[mr, c]))
+                light[key] = (gauss, [])
+            out.append(light)
         return out
+
+    def _add_crossings(self, key: tuple, batch_index: int, rotors: int, **columns) -> None:
+        """One rotor's crossings of one chunk of a batch (key: chunk in the batch, station slot, axis);
+        once all `rotors` have given theirs, they go to the hand-out in key order, the order of
+        producers one chunk at a time."""
+        if self._batch_max == 1:
+            self._crossings.add(**columns)
+            return
+        parts = self._crossing_parts.setdefault(batch_index, [])
+        parts.append((key, columns))
+        if len(parts) == rotors * self._batch_size(batch_index):
+            del self._crossing_parts[batch_index]
+            for _, part in sorted(parts, key=lambda p: p[0]):
+                self._crossings.add(**part)
 
     @staticmethod
     def _true_angle(pos: np.ndarray, axis: int) -> np.ndarray:
         return np.arctan2(pos[..., 1], pos[..., 0]) if axis == 0 else np.arctan2(pos[..., 1], pos[..., 2])
 
-    def _sync_chunk(self, st: _Station, ch) -> dict:
+    def _sync_chunk(self, st: _Station, batch: ChunkBatch) -> list[dict]:
+        """Every object's sync floods for each chunk of a batch (per chunk: sensor -> light), the
+        chunks' pulses row after row (each chunk's offsets from its own origin)."""
         bl, imp = self.config.blinker, st.imp
         spacing = sync.STATION_SPACING_S[st.config.station_id] * 1e12
         led = np.array(bl.position_m)
         led_room = st.to_room(led)
         m_exp = -math.log(2) / math.log(math.cos(bl.half_angle_rad))   # cos^m pattern, half at half_angle
         sigma = math.hypot(bl.rise_time_s * 1e12 / frontend.RISE_10_90_PER_SIGMA, self._sigma_amp_ps)
-        # Both axes' pairs of the chunk: starts and widths of P1 and P2, in time order per axis.
-        starts, widths = [], []
-        for axis in (0, 1):
-            t0 = ch.sync[axis]
-            w2 = np.where(ch.bit[axis] == 1, sync.P2_WIDTH_S[1], sync.P2_WIDTH_S[0]) * 1e12
-            if ch.active is not None:  # time division: the blinker flashes in the station's turns only
-                t0, w2 = t0[ch.active[:-1]], w2[ch.active[:-1]]
-            starts += [t0, t0 + spacing]
-            widths += [np.full(len(t0), sync.P1_WIDTH_S[axis] * 1e12), w2]
-        starts, widths = np.concatenate(starts), np.concatenate(widths)
-        mid = starts + widths / 2
-        out = {}
+        # Per chunk, both axes' pairs: starts and widths of P1 and P2, in time order per axis.
+        chunk_starts, chunk_widths, chunk_t_s = [], [], []
+        for ch in batch.chunks:
+            starts, widths = [], []
+            for axis in (0, 1):
+                t0 = ch.sync[axis]
+                w2 = np.where(ch.bit[axis] == 1, sync.P2_WIDTH_S[1], sync.P2_WIDTH_S[0]) * 1e12
+                if ch.active is not None:  # time division: the blinker flashes in the station's turns only
+                    t0, w2 = t0[ch.active[:-1]], w2[ch.active[:-1]]
+                starts += [t0, t0 + spacing]
+                widths += [np.full(len(t0), sync.P1_WIDTH_S[axis] * 1e12), w2]
+            starts, widths = np.concatenate(starts), np.concatenate(widths)
+            mid = starts + widths / 2
+            chunk_starts.append(starts), chunk_widths.append(widths), chunk_t_s.append((ch.origin + mid) * 1e-12)
         if not self.objects:
-            return out
-        # Every object's sensors side by side (M, columns); poses, frames and draws per object.
-        t_s = (ch.origin + mid) * 1e-12
+            return [{} for _ in batch.chunks]
+        # Every object's sensors side by side (M, columns), the chunks' pulses row after row; poses,
+        # frames and draws per object (draws chunk by chunk).
+        t_s = chunk_t_s[0] if len(batch.chunks) == 1 else np.concatenate(chunk_t_s)
         each = [obj.sensors_at(t_s) for obj in self.objects]     # (M, S, 3) each
         pos = self._to_station_each(st, [e[0] for e in each])
         nrm = self._to_station_each(st, [e[1] for e in each], direction=True)
@@ -754,13 +818,22 @@ class World:
         cos_inc = -np.sum(nrm * d, -1) / r
         blocked = [self._blocked(obj, e[0], np.broadcast_to(led_room, e[0].shape), e[2][:, None], e[3][:, None])
                    for obj, e in zip(self.objects, each)]
-        u = [obj.sync_rng[st.slot].random(e[0].shape[:-1]) for obj, e in zip(self.objects, each)]
+        u = [np.concatenate([obj.sync_rng[st.slot].random((len(ts), obj.constellation.size)) for ts in chunk_t_s])
+             for obj in self.objects]
         blocked, u = (blocked[0], u[0]) if len(u) == 1 else (np.concatenate(blocked, 1), np.concatenate(u, 1))
         lit = (cos_inc >= self._cos_fov) & ~blocked & (u >= imp.sync_drop_probability) & (pattern > 0)
         amp = self._gain * bl.radiant_intensity_w_sr * pattern / r ** 2 * np.maximum(cos_inc, 0)
-        for j, key in enumerate(zip(self._col_object.tolist(), self._col_sensor.tolist())):
-            m = lit[:, j]
-            out[key] = ([], [(starts[m], widths[m], np.full(m.sum(), sigma), amp[m, j])])
+        keys = list(zip(self._col_object.tolist(), self._col_sensor.tolist()))
+        out, row = [], 0
+        for starts, widths in zip(chunk_starts, chunk_widths):
+            rows = slice(row, row + len(starts))
+            row += len(starts)
+            lit_j, amp_j = lit[rows], amp[rows]
+            light = {}
+            for c, key in enumerate(keys):
+                m = lit_j[:, c]
+                light[key] = ([], [(starts[m], widths[m], np.full(m.sum(), sigma), amp_j[m, c])])
+            out.append(light)
         return out
 
     def _collect_crossings(self) -> None:
