@@ -168,7 +168,7 @@ class Timeline:
         self.wobble_phase = self.rng.uniform(0, 2 * np.pi, 2)  # where each rotor's imbalance sits
         self.bits = _station_bits(station)
         self.slots = _Slots(self.bits, slot, slots)
-        self._drift = self._speed = self._phase = 0.0
+        self._drift = self._speed = 0.0
         self._z_int, self._z_frac = round(self.bs.first_sync_s * 1e12), 0.0
         self._raw: dict[int, dict] = {}
         self._chunks: dict[int, Chunk] = {}
@@ -182,21 +182,25 @@ class Timeline:
             g = self.rng.standard_normal((K, 5 + 4 * HARMONICS))
             decay = math.exp(-T0 * 1e-12 / imp.drift_time_constant_s)
             rho = imp.speed_residual_correlation
-            period = np.empty(K)
-            phase = np.empty(K)
-            z_int = np.empty(K, np.int64)
-            z_frac = np.empty(K)
-            for i in range(K):
-                self._drift = decay * self._drift + imp.drift_ppm * 1e-6 * math.sqrt(1 - decay ** 2) * g[i, 0]
-                self._speed = rho * self._speed + imp.speed_residual_ppm * 1e-6 * math.sqrt(1 - rho ** 2) * g[i, 1]
-                self._phase = imp.phase_residual_rad * g[i, 2]
-                z_int[i], z_frac[i] = self._z_int, self._z_frac
-                period[i] = T0 * (1 + self._drift + self._speed)
-                phase[i] = self._phase
-                self._z_frac += period[i]
-                carry = math.floor(self._z_frac)
-                self._z_int += carry
-                self._z_frac -= carry
+            # The recurrences in Python floats (the same double operations, in the same order, as on
+            # numpy scalars, at a fraction of the cost per revolution).
+            drift_gain = imp.drift_ppm * 1e-6 * math.sqrt(1 - decay ** 2)
+            speed_gain = imp.speed_residual_ppm * 1e-6 * math.sqrt(1 - rho ** 2)
+            period, z_int, z_frac = [], [], []
+            drift, speed, zi, zf = self._drift, self._speed, self._z_int, self._z_frac
+            for g_drift, g_speed in zip(g[:, 0].tolist(), g[:, 1].tolist()):
+                drift = decay * drift + drift_gain * g_drift
+                speed = rho * speed + speed_gain * g_speed
+                z_int.append(zi), z_frac.append(zf)
+                p = T0 * (1 + drift + speed)
+                period.append(p)
+                zf += p
+                carry = math.floor(zf)
+                zi += carry
+                zf -= carry
+            self._drift, self._speed, self._z_int, self._z_frac = drift, speed, zi, zf
+            period, z_int, z_frac = np.array(period), np.array(z_int, np.int64), np.array(z_frac)
+            phase = imp.phase_residual_rad * g[:, 2]
             coef = [_rotor_coefficients(imp, g[:, 5 + rotor * 2 * HARMONICS: 5 + (rotor + 1) * 2 * HARMONICS],
                                         self.wobble_phase[rotor]) for rotor in range(2)]
             self._raw[self._next_raw] = dict(z_int=z_int, z_frac=z_frac, period=period, phase=phase,
