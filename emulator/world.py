@@ -252,6 +252,14 @@ def _make_crossings(*columns: list) -> list[Crossing]:
     return crossings
 
 
+def _by_column(mask_t: np.ndarray, *fields_t: np.ndarray) -> tuple:
+    """The elements of each (columns, rows) field where mask_t holds, column by column (rows in order),
+    and where each column's begin: (bounds as a list (columns + 1), field values...)."""
+    bounds = [0]
+    bounds += np.cumsum(np.count_nonzero(mask_t, axis=1)).tolist()
+    return (bounds, *(f[mask_t] for f in fields_t))
+
+
 class _Light:
     """Light reaching one sensor in one chunk: Gaussian laser pulses and rectangular sync floods."""
 
@@ -444,7 +452,8 @@ class World:
     def _front_ends(self):
         """Every sensor's front end, step by step (station 0's chunks): each sensor's noise comes from
         its own stream in the order a front end of its own would draw it (its Gaussian pulses, then
-        its floods), and the comparator edges of all sensors' pulses are found in one batch."""
+        its floods, step after step), and the comparator edges of all sensors' pulses of every step
+        released at once (a batch of chunks) are found in one batch; merging stays step by step."""
         keys = [(obj.object_id, s) for obj in self.objects for s in range(obj.constellation.size)]
         rngs = [np.random.default_rng([self.seed, STREAM_FRONT_END, o, s]) for o, s in keys]
         key_object = np.array([o for o, _ in keys], np.int64)
@@ -454,40 +463,45 @@ class World:
         c = 0
         while True:
             yield self._ready_event(c)
-            del self._ready[c]
-            ch_origin, ch_end, _ = self._steps.pop(c)
-            chunk_light = self._light.pop(c, {})
-            shift = 0 if origin is None else origin - ch_origin
-            origin = ch_origin
+            steps = range(c, self._next_release)   # every step released so far (c and any after it)
             gauss, gauss_z, rect, rect_z = [], [], [], []
-            spans = []   # per sensor: its entries in gauss and in rect, [start, end)
-            for key, rng in zip(keys, rngs):
-                light = chunk_light.get(key)
-                g0, r0 = len(gauss), len(rect)
-                if light is not None:
-                    for entry in light.gauss:
-                        gauss.append(entry)
-                        gauss_z.append(rng.standard_normal((3, len(entry[0]))))
-                    for entry in light.rect:
-                        rect.append(entry)
-                        rect_z.append(rng.standard_normal((3, len(entry[0]))))
-                spans.append((g0, len(gauss), r0, len(rect)))
+            taken = []   # per step: (origin, end, per sensor: its entries in gauss and in rect, [start, end))
+            for step in steps:
+                self._ready.pop(step, None)
+                ch_origin, ch_end, _ = self._steps.pop(step)
+                chunk_light = self._light.pop(step, {})
+                spans = []
+                for key, rng in zip(keys, rngs):
+                    light = chunk_light.get(key)
+                    g0, r0 = len(gauss), len(rect)
+                    if light is not None:
+                        for entry in light.gauss:
+                            gauss.append(entry)
+                            gauss_z.append(rng.standard_normal((3, len(entry[0]))))
+                        for entry in light.rect:
+                            rect.append(entry)
+                            rect_z.append(rng.standard_normal((3, len(entry[0]))))
+                    spans.append((g0, len(gauss), r0, len(rect)))
+                taken.append((ch_origin, ch_end, spans))
             g_rise, g_fall, g_at = self._seen_edges(frontend.gaussian_edges, gauss, gauss_z)
             r_rise, r_fall, r_at = self._seen_edges(frontend.rect_edges, rect, rect_z)
-            horizon = ch_end - GUARD_PS
-            rises, falls = [], []
-            for k, (g0, g1, r0, r1) in enumerate(spans):
-                p_rise, p_fall = pending[k]
-                if shift:
-                    p_rise, p_fall = p_rise + shift, p_fall + shift
-                rise, fall = frontend.merge(
-                    np.concatenate([p_rise, g_rise[g_at[g0]:g_at[g1]], r_rise[r_at[r0]:r_at[r1]]]),
-                    np.concatenate([p_fall, g_fall[g_at[g0]:g_at[g1]], r_fall[r_at[r0]:r_at[r1]]]))
-                final = fall < horizon
-                pending[k] = (rise[~final], fall[~final])
-                rises.append(rise[final]), falls.append(fall[final])
-            self._add_edges(rises, falls, ch_origin, key_object, key_sensor)
-            c += 1
+            for ch_origin, ch_end, spans in taken:
+                shift = 0 if origin is None else origin - ch_origin
+                origin = ch_origin
+                horizon = ch_end - GUARD_PS
+                rises, falls = [], []
+                for k, (g0, g1, r0, r1) in enumerate(spans):
+                    p_rise, p_fall = pending[k]
+                    if shift:
+                        p_rise, p_fall = p_rise + shift, p_fall + shift
+                    rise, fall = frontend.merge(
+                        np.concatenate([p_rise, g_rise[g_at[g0]:g_at[g1]], r_rise[r_at[r0]:r_at[r1]]]),
+                        np.concatenate([p_fall, g_fall[g_at[g0]:g_at[g1]], r_fall[r_at[r0]:r_at[r1]]]))
+                    final = fall < horizon
+                    pending[k] = (rise[~final], fall[~final])
+                    rises.append(rise[final]), falls.append(fall[final])
+                self._add_edges(rises, falls, ch_origin, key_object, key_sensor)
+            c = steps.stop
 
     def _seen_edges(self, edges_of, entries: list, zs: list):
         """Comparator edges (rise, fall) of every entry's pulses at once, only those seen, and where
@@ -751,13 +765,19 @@ class World:
                 object=self._col_object[col], sensor=self._col_sensor[col], axis=np.full(len(idx), axis),
                 angle=self._true_angle(pos[at], axis), position=pos_room[at],
                 lit=lit_j.ravel()[idx], station=np.full(len(idx), st.config.station_id))
-            sigma_j, amp_j, refl_j, delay_j, gain_j = sigma[rows], amp[rows], refl[rows], delay[rows], gain[rows]
+            # Each sensor's pulses (its column's lit rows, in row order) as slices of one array per field.
+            lit_t, refl_t = lit_j.T, refl[rows].T
+            pulses = _by_column(lit_t, t_j.T, sigma[rows].T, amp[rows].T)
+            echoes = (_by_column(refl_t, t_j.T, delay[rows].T, sigma[rows].T, amp[rows].T, gain[rows].T)
+                      if refl_t.any() else None)
             light = {}
             for c, key in enumerate(keys):
-                m, mr = lit_j[:, c], refl_j[:, c]
-                gauss = [(t_j[m, c], sigma_j[m, c], amp_j[m, c])]
-                if mr.any():
-                    gauss.append((t_j[mr, c] + delay_j[mr, c], sigma_j[mr, c], amp_j[mr, c] * gain_j[mr, c]))
+                a, b = pulses[0][c], pulses[0][c + 1]
+                gauss = [(pulses[1][a:b], pulses[2][a:b], pulses[3][a:b])]
+                if echoes is not None and echoes[0][c + 1] > echoes[0][c]:
+                    a, b = echoes[0][c], echoes[0][c + 1]
+                    tc, dl, sg, am, gn = (f[a:b] for f in echoes[1:])
+                    gauss.append((tc + dl, sg, am * gn))
                 light[key] = (gauss, [])
             out.append(light)
         return out
@@ -828,11 +848,15 @@ class World:
         for starts, widths in zip(chunk_starts, chunk_widths):
             rows = slice(row, row + len(starts))
             row += len(starts)
-            lit_j, amp_j = lit[rows], amp[rows]
+            lit_t = lit[rows].T
+            shape = lit_t.shape
+            at, t0, width, amp_lit = _by_column(lit_t, np.broadcast_to(starts, shape), np.broadcast_to(widths, shape),
+                                                amp[rows].T)
+            sigmas = np.full(len(t0), sigma)
             light = {}
             for c, key in enumerate(keys):
-                m = lit_j[:, c]
-                light[key] = ([], [(starts[m], widths[m], np.full(m.sum(), sigma), amp_j[m, c])])
+                a, b = at[c], at[c + 1]
+                light[key] = ([], [(t0[a:b], width[a:b], sigmas[a:b], amp_lit[a:b])])
             out.append(light)
         return out
 
