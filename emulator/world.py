@@ -826,7 +826,7 @@ class World:
         if not self.objects:
             return [{} for _ in batch.chunks]
         # Every object's sensors side by side (M, columns), the chunks' pulses row after row; poses,
-        # frames and draws per object (draws chunk by chunk).
+        # frames and draws per object.
         t_s = chunk_t_s[0] if len(batch.chunks) == 1 else np.concatenate(chunk_t_s)
         each = [obj.sensors_at(t_s) for obj in self.objects]     # (M, S, 3) each
         pos = self._to_station_each(st, [e[0] for e in each])
@@ -838,8 +838,8 @@ class World:
         cos_inc = -np.sum(nrm * d, -1) / r
         blocked = [self._blocked(obj, e[0], np.broadcast_to(led_room, e[0].shape), e[2][:, None], e[3][:, None])
                    for obj, e in zip(self.objects, each)]
-        u = [np.concatenate([obj.sync_rng[st.slot].random((len(ts), obj.constellation.size)) for ts in chunk_t_s])
-             for obj in self.objects]
+        # One draw of the batch's rows is each chunk's draw after the other (a row-major fill).
+        u = [obj.sync_rng[st.slot].random(e[0].shape[:-1]) for obj, e in zip(self.objects, each)]
         blocked, u = (blocked[0], u[0]) if len(u) == 1 else (np.concatenate(blocked, 1), np.concatenate(u, 1))
         lit = (cos_inc >= self._cos_fov) & ~blocked & (u >= imp.sync_drop_probability) & (pattern > 0)
         amp = self._gain * bl.radiant_intensity_w_sr * pattern / r ** 2 * np.maximum(cos_inc, 0)
