@@ -41,9 +41,15 @@ def face_base(p: np.ndarray) -> np.ndarray:
     if near.any():
         x[near] = np.array([0.0, 1.0, 0.0]) - z[near, 1:2] * z[near]
     x /= np.sqrt(np.einsum("...i,...i->...", x, x))[..., None]
-    y = np.stack([z[..., 1] * x[..., 2] - z[..., 2] * x[..., 1], z[..., 2] * x[..., 0] - z[..., 0] * x[..., 2],
-                  z[..., 0] * x[..., 1] - z[..., 1] * x[..., 0]], -1)
-    return np.stack([x, y, z], -1)
+    # Columns x, y = z cross x, z written in place (two stacks of small arrays cost more than the maths).
+    out = np.empty(p.shape[:-1] + (3, 3))
+    out[..., 0] = x
+    out[..., 2] = z
+    z0, z1, z2, x0, x1, x2 = z[..., 0], z[..., 1], z[..., 2], x[..., 0], x[..., 1], x[..., 2]
+    np.subtract(z1 * x2, z2 * x1, out=out[..., 0, 1])
+    np.subtract(z2 * x0, z0 * x2, out=out[..., 1, 1])
+    np.subtract(z0 * x1, z1 * x0, out=out[..., 2, 1])
+    return out
 
 
 def _slerp(q0: np.ndarray, q1: np.ndarray, u: np.ndarray) -> np.ndarray:
