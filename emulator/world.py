@@ -5,12 +5,14 @@ producer (one process per rotor and one per blinker, for every base station) com
 whole chunk of revolutions shortly before it starts, vectorised with numpy over every object's
 sensors at once; one front-end process turns the light of all stations into every sensor's
 comparator edges. `advance(until_ps)` runs the environment and hands out the edges before until_ps,
-exact and in order.
+exact and in order. With few sensors, a producer makes a batch of consecutive chunks at once (rows
+after rows, each with its own chunk's origin), so that a numpy call covers many revolutions.
 
-Bit identity: batching objects and sensors changes no edge or crossing. Elementwise numpy maths gives
-each element the same bits whatever its neighbours, so only what is not elementwise stays per object
-and per shape: trajectories' poses, frame changes (matrix products), the crossing solver's stopping
-rule (each object's own), random draws (each object's and sensor's own stream, in the same order).
+Bit identity: batching objects, sensors and chunks changes no edge or crossing. Elementwise numpy
+maths gives each element the same bits whatever its neighbours, so only what is not elementwise stays
+per object, per chunk and per shape: trajectories' poses, frame changes (matrix products), the crossing
+solver's stopping rule (each object's own in each chunk), random draws (each object's and sensor's own
+stream, in the order of one chunk at a time), the order crossings are handed over in.
 
 Frames: trajectories, occluders, crossings' positions and `pose_at` are in the room frame; each
 station's optics work in its own frame (sensor positions and normals are taken into it). The front
@@ -424,9 +426,9 @@ class World:
             yield self.env.timeout(0)
 
     def _batch_size(self, c: int) -> int:
-        """How many chunks from chunk c every producer makes at once: 1, 1, 2, 4, ... up to the most
-        (a short run pays for little light it never reaches), the same boundaries for all producers."""
-        return min(self._batch_max, max(c, 1))
+        """How many chunks from chunk c every producer makes at once: chunks 0, 1-2, 3-6, ... (doubling
+        up to the most: a short run pays for little light it never reaches), the same for all producers."""
+        return min(self._batch_max, c + 1)
 
     def _batch(self, st: _Station, c: int) -> ChunkBatch:
         return ChunkBatch([st.timeline.chunk(c + j) for j in range(self._batch_size(c))])

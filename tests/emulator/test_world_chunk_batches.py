@@ -5,7 +5,7 @@ row keeps its own chunk's origin, draws and solver stopping rule, and the crossi
 the order chunk-at-a-time producers add them. The reference is the same world with batches of one chunk
 (the producers' original way), for rigs of several objects (batches with objects side by side), time
 division (a locked station's timeline kept for a whole batch) and long enough runs for the largest
-batches. Emulated durations are chosen so that batches of 1, 1, 2, 4 and 8 chunks all occur."""
+batches. Emulated durations are chosen so that batches of 1, 2, 4 and 8 chunks all occur."""
 import dataclasses
 import pickle
 import tomllib
@@ -18,7 +18,7 @@ import emulator.world as world_module
 from emulator import World, WorldConfig
 
 CHUNK_S = 64 / 15.0                  # a chunk of 64 revolutions at 15 Hz
-END_PS = int((16 * CHUNK_S + 3) * 1e12)   # into the fifth batch (chunks 16..): 1, 1, 2, 4, 8, ...
+END_PS = int((7 * CHUNK_S + 3) * 1e12)    # into the fourth batch: chunks 0, 1-2, 3-6, 7-14
 
 
 def _rig(preset: str) -> WorldConfig:
@@ -68,7 +68,7 @@ def test_batches_of_chunks_give_the_edges_and_crossings_of_one_chunk_at_a_time(p
     assert any(not c.lit for c in ref_crossings) and ref_crossings[-1].time_ps > END_PS - 2e12
 
     batched = _world(cfg, 3, 10**6, monkeypatch)
-    assert batched._batch_max >= 8 and [batched._batch_size(c) for c in (0, 1, 2, 4, 8)] == [1, 1, 2, 4, 8]
+    assert batched._batch_max >= 8 and [batched._batch_size(c) for c in (0, 1, 3, 7)] == [1, 2, 4, 8]
     # stepped differently too: 20 ms steps, then one step over several batches
     edges, crossings = _run(batched, list(range(20_000_000_000, 6 * 10**12, 20_000_000_000)) + [END_PS])
     assert edges == ref_edges
