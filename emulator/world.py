@@ -762,11 +762,11 @@ class World:
             idx = order[ok[rows].ravel()[order]]
             col = idx % n_cols
             at = idx + j * K * n_cols    # the same rows of the whole batch's flat arrays
-            self._add_crossings(
-                (j, st.slot, axis), batch.chunks[0].index, 2 * len(self.stations), time=ch.origin + np.rint(t_j.ravel()[idx]).astype(np.int64),
-                object=self._col_object[col], sensor=self._col_sensor[col], axis=np.full(len(idx), axis),
-                angle=self._true_angle(pos[at], axis), position=pos_room[at],
-                lit=lit_j.ravel()[idx], station=np.full(len(idx), st.config.station_id))
+            self._add_crossings((j, st.slot, axis), batch.chunks[0].index,
+                                time=ch.origin + np.rint(t_j.ravel()[idx]).astype(np.int64),
+                                object=self._col_object[col], sensor=self._col_sensor[col], axis=np.full(len(idx), axis),
+                                angle=self._true_angle(pos[at], axis), position=pos_room[at],
+                                lit=lit_j.ravel()[idx], station=np.full(len(idx), st.config.station_id))
             # Each sensor's pulses (its column's lit rows, in row order) as slices of one array per field.
             lit_t, refl_t = lit_j.T, refl[rows].T
             pulses = _by_column(lit_t, t_j.T, sigma[rows].T, amp[rows].T)
@@ -784,16 +784,17 @@ class World:
             out.append(light)
         return out
 
-    def _add_crossings(self, key: tuple, batch_index: int, rotors: int, **columns) -> None:
-        """One rotor's crossings of one chunk of a batch (key: chunk in the batch, station slot, axis);
-        once all `rotors` have given theirs, they go to the hand-out in key order, the order of
-        producers one chunk at a time."""
+    def _add_crossings(self, key: tuple, batch_index: int, **columns) -> None:
+        """One rotor's crossings of one chunk of the batch from chunk batch_index (key: chunk in the
+        batch, station slot, axis); once every rotor of every station has given its own, they go to the
+        hand-out in key order, the order of producers one chunk at a time (ties in the hand-out's
+        sort keep it)."""
         if self._batch_max == 1:
             self._crossings.add(**columns)
             return
         parts = self._crossing_parts.setdefault(batch_index, [])
         parts.append((key, columns))
-        if len(parts) == rotors * self._batch_size(batch_index):
+        if len(parts) == 2 * len(self.stations) * self._batch_size(batch_index):
             del self._crossing_parts[batch_index]
             for _, part in sorted(parts, key=lambda p: p[0]):
                 self._crossings.add(**part)
