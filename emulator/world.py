@@ -43,7 +43,7 @@ REVS_PER_CHUNK = 64
 # Producers make up to this many sensor-revolutions (chunks x revolutions x sensor columns) in one
 # batch of chunks: a few objects' chunks are small arrays, whose numpy calls cost more in overhead
 # than in arithmetic; many objects' are large already (a batch of one chunk).
-BATCH_SENSOR_REVS = 1024
+BATCH_SENSOR_REVS = 2048
 # Pulses of a later chunk can begin at most this much before its first zero (sync rise, jitter).
 GUARD_PS = 5_000_000_000
 STREAM_LASER, STREAM_BLINKER, STREAM_FRONT_END, STREAM_TRAJECTORY = 21, 22, 23, 24
