@@ -61,6 +61,49 @@ class Chunk:
         return 2 * np.pi / (period.reshape(shape) * (1 + angle_error_slope(coef, angle)))
 
 
+class ChunkBatch:
+    """Consecutive chunks of one station side by side, row after row (each chunk's K revolutions), so
+    that one numpy call covers them all. Each row keeps its own chunk's origin and offsets, so every
+    element has the bits it has in its chunk alone; what is not elementwise (the laser's on-times, a
+    search in one chunk's zeros) stays per chunk."""
+
+    def __init__(self, chunks: list):
+        """`chunks`: one station's consecutive chunks, each of the same K revolutions."""
+        self.chunks = chunks
+        self.K = len(chunks[0].period[0])
+        first = chunks[0]
+        if len(chunks) == 1:
+            self.origin_rows = np.full(self.K, float(first.origin))
+            self.stacked = first
+            return
+        self.origin_rows = np.repeat(np.array([float(ch.origin) for ch in chunks]), self.K)
+        # Each rotor's zero offsets of the chunks' revolutions, plus a last entry that time_of_angle
+        # and angle_rate never read: the stacked arrays serve Chunk's own formulas.
+        zero = tuple(np.concatenate([ch.zero[r][:-1] for ch in chunks] + [chunks[-1].zero[r][-1:]]) for r in (0, 1))
+        period = tuple(np.concatenate([ch.period[r] for ch in chunks]) for r in (0, 1))
+        coef = tuple(np.concatenate([ch.coef[r] for ch in chunks]) for r in (0, 1))
+        self.stacked = Chunk(first.index, first.first, 0, zero, period, coef, first.sync, first.bit)
+
+    def time_of_angle(self, rotor: int, angle: np.ndarray) -> np.ndarray:
+        """Chunk.time_of_angle of every row (its own chunk's offsets, ps): angle (B K, ...)."""
+        return self.stacked.time_of_angle(rotor, angle)
+
+    def angle_rate(self, rotor: int, angle: np.ndarray) -> np.ndarray:
+        """Chunk.angle_rate of every row (rad/ps)."""
+        return self.stacked.angle_rate(rotor, angle)
+
+    def start_offsets(self, rotor: int) -> np.ndarray:
+        """(B K,) each revolution's zero offset from its own chunk's origin (ps)."""
+        return self.stacked.zero[rotor][:-1]
+
+    def lasers_on(self, t: np.ndarray) -> np.ndarray | bool:
+        """Chunk.lasers_on of each chunk's rows of t (B K, ...)."""
+        if len(self.chunks) == 1 or self.chunks[0].active is None:
+            return self.chunks[0].lasers_on(t)
+        K = self.K
+        return np.concatenate([ch.lasers_on(t[j * K:(j + 1) * K]) for j, ch in enumerate(self.chunks)])
+
+
 def _harmonic_terms(coef, angle):
     h = np.arange(1, HARMONICS + 1)
     shape = (coef.shape[0],) + (1,) * (angle.ndim - 1) + (HARMONICS,)
@@ -125,11 +168,12 @@ class Timeline:
         self.wobble_phase = self.rng.uniform(0, 2 * np.pi, 2)  # where each rotor's imbalance sits
         self.bits = _station_bits(station)
         self.slots = _Slots(self.bits, slot, slots)
-        self._drift = self._speed = self._phase = 0.0
+        self._drift = self._speed = 0.0
         self._z_int, self._z_frac = round(self.bs.first_sync_s * 1e12), 0.0
         self._raw: dict[int, dict] = {}
         self._chunks: dict[int, Chunk] = {}
         self._next_raw = 0
+        self.keep = 2   # chunks kept before the newest (the world raises it for batches of chunks)
 
     def _draw_raw(self, c: int) -> dict:
         """Per-revolution random state for chunk c (drawn strictly in chunk order)."""
@@ -138,21 +182,25 @@ class Timeline:
             g = self.rng.standard_normal((K, 5 + 4 * HARMONICS))
             decay = math.exp(-T0 * 1e-12 / imp.drift_time_constant_s)
             rho = imp.speed_residual_correlation
-            period = np.empty(K)
-            phase = np.empty(K)
-            z_int = np.empty(K, np.int64)
-            z_frac = np.empty(K)
-            for i in range(K):
-                self._drift = decay * self._drift + imp.drift_ppm * 1e-6 * math.sqrt(1 - decay ** 2) * g[i, 0]
-                self._speed = rho * self._speed + imp.speed_residual_ppm * 1e-6 * math.sqrt(1 - rho ** 2) * g[i, 1]
-                self._phase = imp.phase_residual_rad * g[i, 2]
-                z_int[i], z_frac[i] = self._z_int, self._z_frac
-                period[i] = T0 * (1 + self._drift + self._speed)
-                phase[i] = self._phase
-                self._z_frac += period[i]
-                carry = math.floor(self._z_frac)
-                self._z_int += carry
-                self._z_frac -= carry
+            # The recurrences in Python floats (the same double operations, in the same order, as on
+            # numpy scalars, at a fraction of the cost per revolution).
+            drift_gain = imp.drift_ppm * 1e-6 * math.sqrt(1 - decay ** 2)
+            speed_gain = imp.speed_residual_ppm * 1e-6 * math.sqrt(1 - rho ** 2)
+            period, z_int, z_frac = [], [], []
+            drift, speed, zi, zf = self._drift, self._speed, self._z_int, self._z_frac
+            for g_drift, g_speed in zip(g[:, 0].tolist(), g[:, 1].tolist()):
+                drift = decay * drift + drift_gain * g_drift
+                speed = rho * speed + speed_gain * g_speed
+                z_int.append(zi), z_frac.append(zf)
+                p = T0 * (1 + drift + speed)
+                period.append(p)
+                zf += p
+                carry = math.floor(zf)
+                zi += carry
+                zf -= carry
+            self._drift, self._speed, self._z_int, self._z_frac = drift, speed, zi, zf
+            period, z_int, z_frac = np.array(period), np.array(z_int, np.int64), np.array(z_frac)
+            phase = imp.phase_residual_rad * g[:, 2]
             coef = [_rotor_coefficients(imp, g[:, 5 + rotor * 2 * HARMONICS: 5 + (rotor + 1) * 2 * HARMONICS],
                                         self.wobble_phase[rotor]) for rotor in range(2)]
             self._raw[self._next_raw] = dict(z_int=z_int, z_frac=z_frac, period=period, phase=phase,
@@ -181,15 +229,16 @@ class Timeline:
                    (z1[:-1] + raw["jitter"][:, 0], z2[:-1] + raw["jitter"][:, 1]), bits,
                    int(nxt["z_int"][0]), active)
         self._chunks[c] = ch
-        _forget_before(self._chunks, self._raw, c)
+        _forget_before(self._chunks, self._raw, c, self.keep)
         return ch
 
 
-def _forget_before(chunks: dict, raw: dict, c: int) -> None:
-    """Keep the chunks a front end may still ask for (c - 2 on) and the draws the next chunk needs."""
-    for old in [k for k in chunks if k < c - 2]:
+def _forget_before(chunks: dict, raw: dict, c: int, keep: int) -> None:
+    """Keep the chunks producers may still ask for (c - keep on: a batch of chunks is asked for by each
+    of a station's producers in turn) and the draws those need."""
+    for old in [k for k in chunks if k < c - keep]:
         del chunks[old]
-    for old in [k for k in raw if k < c - 1]:
+    for old in [k for k in raw if k < c - keep + 1]:
         del raw[old]
 
 
@@ -210,6 +259,7 @@ class LockedTimeline:
         self._raw: dict[int, dict] = {}
         self._chunks: dict[int, Chunk] = {}
         self._next_raw = 0
+        self.keep = 2   # chunks kept before the newest (the world raises it for batches of chunks)
 
     def _draw_raw(self, c: int) -> dict:
         while self._next_raw <= c:
@@ -236,5 +286,5 @@ class LockedTimeline:
         ch = Chunk(c, m.first, m.origin, (z1, z2), (np.diff(z1), np.diff(z2)), tuple(raw["coef"]),
                    (z1[:-1] + raw["jitter"][:, 0], z2[:-1] + raw["jitter"][:, 1]), bits, m.next_origin, active)
         self._chunks[c] = ch
-        _forget_before(self._chunks, self._raw, c)
+        _forget_before(self._chunks, self._raw, c, self.keep)
         return ch
