@@ -31,6 +31,22 @@ def plane_angle(q: np.ndarray, axis: int, tilt: float) -> np.ndarray:
     return np.mod(angle, TWO_PI)
 
 
+def plane_angles(q: np.ndarray, tilts: tuple[float, float]) -> np.ndarray:
+    """plane_angle of both rotors at once: q (2, ..., 3), q[k] the points relative to rotor k's axis
+    point, tilts (R1's, R2's). Each element has the bits plane_angle gives it alone (the same
+    elementwise operations; -shift is an exact negation)."""
+    a1 = np.stack([q[0, ..., 0], q[1, ..., 2]])
+    a2 = q[..., 1]
+    h = np.stack([q[0, ..., 2], q[1, ..., 0]])
+    per_rotor = (2,) + (1,) * (q.ndim - 2)
+    tan = np.tan(np.array(tilts, float)).reshape(per_rotor)
+    sign = np.array([1.0, -1.0]).reshape(per_rotor)
+    rho = np.hypot(a1, a2)
+    x = np.clip(tan * h / np.maximum(rho, 1e-12), -1.0, 1.0)
+    angle = np.arctan2(a2, a1) + sign * np.arcsin(x)
+    return np.mod(angle, TWO_PI)
+
+
 def normal(angle: np.ndarray, axis: int, tilt: float) -> np.ndarray:
     """Unit normals (..., 3) of the fan plane at rotor angles `angle`."""
     c, s, ct, st = np.cos(angle), np.sin(angle), np.cos(tilt), np.sin(tilt)

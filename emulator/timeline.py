@@ -71,6 +71,7 @@ class ChunkBatch:
         """`chunks`: one station's consecutive chunks, each of the same K revolutions."""
         self.chunks = chunks
         self.K = len(chunks[0].period[0])
+        self._both = None
         first = chunks[0]
         if len(chunks) == 1:
             self.origin_rows = np.full(self.K, float(first.origin))
@@ -83,6 +84,16 @@ class ChunkBatch:
         period = tuple(np.concatenate([ch.period[r] for ch in chunks]) for r in (0, 1))
         coef = tuple(np.concatenate([ch.coef[r] for ch in chunks]) for r in (0, 1))
         self.stacked = Chunk(first.index, first.first, 0, zero, period, coef, first.sync, first.bit)
+
+    def both_rotors(self) -> Chunk:
+        """A chunk whose rotor 0 is R1's rows then R2's (2 B K revolutions): its time_of_angle(0, a) and
+        angle_rate(0, a) give each row its own rotor's values, so both rotors' work is one numpy call."""
+        if self._both is None:
+            s = self.stacked
+            zero = np.concatenate([s.zero[0][:-1], s.zero[1]])
+            self._both = Chunk(s.index, s.first, 0, (zero,), (np.concatenate(s.period),), (np.concatenate(s.coef),),
+                               s.sync, s.bit)
+        return self._both
 
     def time_of_angle(self, rotor: int, angle: np.ndarray) -> np.ndarray:
         """Chunk.time_of_angle of every row (its own chunk's offsets, ps): angle (B K, ...)."""

@@ -325,6 +325,7 @@ class World:
         for st in self.stations:
             st.timeline.keep = self._batch_max + 2
         self._crossing_parts: dict[int, list] = {}
+        self._solved: dict[tuple, tuple] = {}   # (slot, batch's first chunk, axis): the other rotor's solve
         self._edges = _Pending(_EDGE_FIELDS, _make_edges)
         self._crossings = _Pending(_CROSSING_ROWS, _make_crossings)
         self._taken: list[Crossing] = []
@@ -634,39 +635,65 @@ class World:
         parts = parts if st.identity else [st.to_station(v, direction) for v in parts]
         return parts[0] if len(parts) == 1 else np.concatenate(parts, axis=1)
 
-    def _solve_crossings(self, st: _Station, axis: int, batch: ChunkBatch, center: np.ndarray, tilt: float):
-        """Rotor angles (B K, columns) where the fan plane meets each moving sensor: the root of
-        n(a) . q(t(a)) = 0 (q in station st's frame, relative to the rotor's axis point `center`).
-        Every object iterates in each chunk until its own sensors there have converged, as it would
-        alone, one chunk at a time: a group (chunk, object) that has converged keeps its angles while
-        the others go on."""
+    def _solved_crossings(self, st: _Station, axis: int, batch: ChunkBatch) -> tuple:
+        """Rotor `axis`'s (angle, ok) of the batch: both rotors of a station make the same batch at the
+        same time, so the first of them solves both at once and leaves the other's for it."""
+        key = (st.slot, batch.chunks[0].index, axis)
+        solved = self._solved.pop(key, None)
+        if solved is None:
+            both = self._solve_crossings(st, batch)
+            self._solved[(st.slot, batch.chunks[0].index, 1 - axis)] = both[1 - axis]
+            solved = both[axis]
+        return solved
+
+    def _solve_crossings(self, st: _Station, batch: ChunkBatch) -> list[tuple]:
+        """Per rotor, its angles (B K, columns) where the fan plane meets each moving sensor and whether
+        they converged: the root of n(a) . q(t(a)) = 0 (q in station st's frame, relative to the
+        rotor's axis point). Both rotors' rows are solved side by side (R1's, then R2's): every object
+        iterates in each chunk, for each rotor, until its own sensors there have converged, as it
+        would alone, one rotor and one chunk at a time: a group (rotor, chunk, object) that has
+        converged keeps its angles while the others go on."""
         K, B = batch.K, len(batch.chunks)
-        t_mid = batch.start_offsets(axis) + batch.stacked.period[axis] / 2
-        t_mid_s = (batch.origin_rows + t_mid) * 1e-12
-        pos = self._to_station_each(st, [obj.sensors_at(t_mid_s)[0] for obj in self.objects])
-        angle = optics.plane_angle(pos - center, axis, tilt)   # (B K, columns)
+        n = B * K
+        groups = 2 * B    # (rotor, chunk): K consecutive rows each
+        both = batch.both_rotors()
+        rotors = (st.config.azimuth_rotor, st.config.elevation_rotor)
+        tilts = tuple(r.fan_tilt_rad for r in rotors)
+        center = np.repeat(np.array([r.axis_offset_m for r in rotors], float), n, axis=0)[:, None, :]  # (2 n, 1, 3)
+        origin_rows = np.concatenate([batch.origin_rows, batch.origin_rows])[:, None]
+
+        def plane_angle(pos):
+            return optics.plane_angles((pos - center).reshape(2, n, -1, 3), tilts).reshape(2 * n, -1)
+
+        t_mid = both.zero[0][:-1] + both.period[0] / 2
+        t_mid_s = (origin_rows[:, 0] + t_mid) * 1e-12
+        angle = plane_angle(self._to_station_each(st, [obj.sensors_at(t_mid_s)[0] for obj in self.objects]))
         ok = np.ones(angle.shape, bool)
         # Fixed-point iteration a <- angle(q(t(a))); it contracts by r = (sensor's angular speed seen
         # from the rotor) / (rotor's), and Aitken's extrapolation a + step / (1 - r), with r measured
         # from two successive steps, takes it to machine precision in three or four rounds. A still
         # sensor's plane angle does not depend on when: its objects do not iterate.
         active = [k for k, obj in enumerate(self.objects) if not obj.trajectory.is_static]
-        if not active:
-            return angle, ok
+        if active:
+            self._iterate_crossings(st, both, origin_rows, plane_angle, groups, K, active, angle, ok)
+        return [(angle[:n], ok[:n]), (angle[n:], ok[n:])]
+
+    def _iterate_crossings(self, st: _Station, both, origin_rows, plane_angle, groups: int, K: int,
+                           active: list, angle: np.ndarray, ok: np.ndarray) -> None:
+        """_solve_crossings' fixed-point rounds for the moving objects `active`, in place on angle, ok."""
         cols = np.concatenate([np.arange(self._slices[k].start, self._slices[k].stop) for k in active])
         iterated = cols
         a = angle[:, cols]
         widths = [self._slices[k].stop - self._slices[k].start for k in active]
         previous = np.zeros(a.shape)
         step = None
-        frozen = np.zeros((B, len(active)), bool)   # (chunk, object) groups that have converged
-        origin_rows = batch.origin_rows[:, None]
+        frozen = np.zeros((groups, len(active)), bool)   # (rotor and chunk, object) groups that have converged
         for _ in range(60):
-            t_s = (origin_rows + batch.time_of_angle(axis, a)) * 1e-12
+            t_s = (origin_rows + both.time_of_angle(0, a)) * 1e-12
             bounds = np.cumsum(widths)[:-1]
             parts = np.split(t_s, bounds, axis=1) if len(active) > 1 else [t_s]
-            pos = self._to_station_each(st, [self.objects[k].positions_at_own_times(ts) for k, ts in zip(active, parts)])
-            new = optics.plane_angle(pos - center, axis, tilt)
+            new = plane_angle(self._to_station_each(
+                st, [self.objects[k].positions_at_own_times(ts) for k, ts in zip(active, parts)]))
             new_step = np.mod(new - a + np.pi, 2 * np.pi) - np.pi
             ratio = np.divide(new_step, previous, out=np.zeros_like(new_step), where=np.abs(previous) > 1e-11)
             ratio = np.where(np.abs(ratio) < 0.5, ratio, 0.0)
@@ -676,11 +703,11 @@ class World:
                 a, previous, step = np.where(keep, a, new_a), np.where(keep, previous, new_step), np.where(keep, step, new_step)
             else:
                 a, previous, step = new_a, new_step, new_step
-            small = (np.abs(step) < 1e-12).reshape(B, K, -1).all(axis=1)   # 1e-12 rad of rotor turn is 0.01 ps at 15 Hz
+            small = (np.abs(step) < 1e-12).reshape(groups, K, -1).all(axis=1)   # 1e-12 rad of rotor turn is 0.01 ps at 15 Hz
             frozen = (np.stack([chunk.all(axis=1) for chunk in np.split(small, bounds, axis=1)], 1) if len(active) > 1
                       else small.all(axis=1, keepdims=True))
             done = frozen.all(axis=0).tolist()
-            if any(done):   # those objects have converged in every chunk: their angles are final, all ok
+            if any(done):   # those objects have converged in every group: their angles are final, all ok
                 done_cols = np.repeat(done, widths)
                 angle[:, cols[done_cols]] = a[:, done_cols]
                 keep_cols = ~done_cols
@@ -695,7 +722,6 @@ class World:
             ok[:, cols] = np.abs(step) < 1e-9
         found = angle[:, iterated]   # a still sensor's angle is plane_angle's, in [0, 2 pi] as it is
         ok[:, iterated] &= (found >= 0) & (found < 2 * np.pi)
-        return angle, ok
 
     def _laser_chunk(self, st: _Station, axis: int, batch: ChunkBatch) -> list[dict]:
         """Every object's laser light for each chunk of a batch (per chunk: sensor -> light), and their
@@ -710,7 +736,7 @@ class World:
         if not self.objects:
             return [{} for _ in batch.chunks]
         K = batch.K
-        angle, ok = self._solve_crossings(st, axis, batch, center, tilt)
+        angle, ok = self._solved_crossings(st, axis, batch)
         t = batch.time_of_angle(axis, angle)                                # (B K, columns) ps offsets
         ok &= batch.lasers_on(t)    # time division: the laser is dark outside the station's turns
         t_s = (batch.origin_rows[:, None] + t) * 1e-12
