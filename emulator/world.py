@@ -167,6 +167,7 @@ class _Pending:
         # Rows [made_from, made_to) as objects, and every row's time as a list (for hand-outs as objects).
         self.made: list = []
         self.made_from = self.made_to = 0
+        self.block = _FIRST_BLOCK   # objects made at once next: grows to _MADE_BLOCK as hand-outs go on
         self.times: list | None = None
         self.new: list[dict] = []
 
@@ -205,7 +206,9 @@ class _Pending:
         if end > self.made_to or start < self.made_from:
             # A block of objects at a time: per step, a few objects cost more in calls than in making;
             # made far ahead, they would sit through the garbage collector's passes.
-            stop = min(max(end, start + _MADE_BLOCK), len(self.times))
+            # The first blocks are small: a run's first step needs a few of a chunk's hundreds of rows.
+            stop = min(max(end, start + self.block), len(self.times))
+            self.block = min(2 * self.block, _MADE_BLOCK)
             self.made = self.make(*(c[start:stop].tolist() if c.ndim == 1 else list(c[start:stop])
                                     for c in self.columns))
             self.made_from, self.made_to = start, stop
@@ -230,6 +233,7 @@ class _Pending:
 
 # Objects made at once when handed out as objects (see _Pending.pop_objects_before).
 _MADE_BLOCK = 512
+_FIRST_BLOCK = 32
 _EDGE_FIELDS = ("time", "object", "sensor", "rising")
 # Each field's slot, set straight: a frozen dataclass's __init__ goes through object.__setattr__ per
 # field, which costs twice the rest of making an Edge (Edge stays the frozen dataclass consumers know).
