@@ -39,7 +39,7 @@ def plane_angles(q: np.ndarray, tilts: tuple[float, float]) -> np.ndarray:
     a2 = q[..., 1]
     h = np.stack([q[0, ..., 2], q[1, ..., 0]])
     per_rotor = (2,) + (1,) * (q.ndim - 2)
-    tan = np.tan(np.array(tilts, float)).reshape(per_rotor)
+    tan = np.array([np.tan(t) for t in tilts]).reshape(per_rotor)   # each as plane_angle's scalar tan
     sign = np.array([1.0, -1.0]).reshape(per_rotor)
     rho = np.hypot(a1, a2)
     x = np.clip(tan * h / np.maximum(rho, 1e-12), -1.0, 1.0)
@@ -74,9 +74,24 @@ def sweep_speed(angle: np.ndarray, q: np.ndarray, axis: int, tilt: float) -> np.
     return np.abs(ct * (q[..., 1] * s + q[..., 2] * c))
 
 
+def normals(angle: np.ndarray, tilts: tuple[float, float]) -> np.ndarray:
+    """`normal` of both rotors at once: angle (2, ...), angle[k] rotor k's, tilts (R1's, R2's) -> (2, ..., 3)."""
+    return np.stack([normal(angle[0], 0, tilts[0]), normal(angle[1], 1, tilts[1])])
+
+
+def along_rays(angle: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """u(a) . q of both rotors at once (m): angle (2, ...) and q (2, ..., 3), index k rotor k's."""
+    rays = np.stack([central_ray(angle[0], 0), central_ray(angle[1], 1)])
+    return np.sum(rays * q, -1)
+
+
 def fan_elevation(angle: np.ndarray, q: np.ndarray, axis: int) -> np.ndarray:
     """Angle (rad) of a point q on the fan plane out of its central ray (the fan spans +- half angle)."""
-    along = np.sum(central_ray(angle, axis) * q, -1)
+    return fan_elevation_of(np.sum(central_ray(angle, axis) * q, -1), q)
+
+
+def fan_elevation_of(along: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """fan_elevation from q's component along the central ray, u(a) . q (either rotor's)."""
     across = np.sqrt(np.maximum(np.sum(q * q, -1) - along * along, 0.0))  # q is in the plane: the rest
     return np.arctan2(across, along)
 

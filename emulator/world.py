@@ -329,7 +329,7 @@ class World:
         for st in self.stations:
             st.timeline.keep = self._batch_max + 2
         self._crossing_parts: dict[int, list] = {}
-        self._solved: dict[tuple, tuple] = {}   # (slot, batch's first chunk, axis): the other rotor's solve
+        self._rows: dict[tuple, dict] = {}   # (slot, batch's first chunk, axis): the other rotor's laser rows
         self._edges = _Pending(_EDGE_FIELDS, _make_edges)
         self._crossings = _Pending(_CROSSING_ROWS, _make_crossings)
         self._taken: list[Crossing] = []
@@ -639,21 +639,10 @@ class World:
         parts = parts if st.identity else [st.to_station(v, direction) for v in parts]
         return parts[0] if len(parts) == 1 else np.concatenate(parts, axis=1)
 
-    def _solved_crossings(self, st: _Station, axis: int, batch: ChunkBatch) -> tuple:
-        """Rotor `axis`'s (angle, ok) of the batch: both rotors of a station make the same batch at the
-        same time, so the first of them solves both at once and leaves the other's for it."""
-        key = (st.slot, batch.chunks[0].index, axis)
-        solved = self._solved.pop(key, None)
-        if solved is None:
-            both = self._solve_crossings(st, batch)
-            self._solved[(st.slot, batch.chunks[0].index, 1 - axis)] = both[1 - axis]
-            solved = both[axis]
-        return solved
-
-    def _solve_crossings(self, st: _Station, batch: ChunkBatch) -> list[tuple]:
-        """Per rotor, its angles (B K, columns) where the fan plane meets each moving sensor and whether
-        they converged: the root of n(a) . q(t(a)) = 0 (q in station st's frame, relative to the
-        rotor's axis point). Both rotors' rows are solved side by side (R1's, then R2's): every object
+    def _solve_crossings(self, st: _Station, batch: ChunkBatch) -> tuple:
+        """Both rotors' angles (2 B K, columns: R1's rows, then R2's) where the fan plane meets each
+        moving sensor, and whether they converged: the root of n(a) . q(t(a)) = 0 (q in station st's
+        frame, relative to the rotor's axis point). Both rotors' rows side by side: every object
         iterates in each chunk, for each rotor, until its own sensors there have converged, as it
         would alone, one rotor and one chunk at a time: a group (rotor, chunk, object) that has
         converged keeps its angles while the others go on."""
@@ -680,7 +669,7 @@ class World:
         active = [k for k, obj in enumerate(self.objects) if not obj.trajectory.is_static]
         if active:
             self._iterate_crossings(st, both, origin_rows, plane_angle, groups, K, active, angle, ok)
-        return [(angle[:n], ok[:n]), (angle[n:], ok[n:])]
+        return angle, ok
 
     def _iterate_crossings(self, st: _Station, both, origin_rows, plane_angle, groups: int, K: int,
                            active: list, angle: np.ndarray, ok: np.ndarray) -> None:
@@ -727,23 +716,26 @@ class World:
         found = angle[:, iterated]   # a still sensor's angle is plane_angle's, in [0, 2 pi] as it is
         ok[:, iterated] &= (found >= 0) & (found < 2 * np.pi)
 
-    def _laser_chunk(self, st: _Station, axis: int, batch: ChunkBatch) -> list[dict]:
-        """Every object's laser light for each chunk of a batch (per chunk: sensor -> light), and their
-        crossings; all objects' sensors side by side and the chunks row after row: elementwise maths
+    def _laser_rows(self, st: _Station, batch: ChunkBatch) -> list[dict]:
+        """Both rotors' laser light of a batch as (B K, columns) rows per rotor: each crossing's time
+        offset, whether it was found, lit, and its pulse (sigma, amplitude, reflection), with the
+        sensor positions then. Both rotors' rows side by side (R1's, then R2's): elementwise maths
         gives each element the bits it has alone, products and the pose per object, random draws per
-        object and chunk in the order of one chunk at a time."""
-        rotor = st.config.azimuth_rotor if axis == 0 else st.config.elevation_rotor
-        laser = self.config.laser
-        imp = st.imp
-        center, tilt = np.array(rotor.axis_offset_m), rotor.fan_tilt_rad
-        center_room = st.to_room(center)
-        if not self.objects:
-            return [{} for _ in batch.chunks]
-        K = batch.K
-        angle, ok = self._solved_crossings(st, axis, batch)
-        t = batch.time_of_angle(axis, angle)                                # (B K, columns) ps offsets
-        ok &= batch.lasers_on(t)    # time division: the laser is dark outside the station's turns
-        t_s = (batch.origin_rows[:, None] + t) * 1e-12
+        object, rotor and chunk in the order of one chunk at a time."""
+        rotors = (st.config.azimuth_rotor, st.config.elevation_rotor)
+        laser, imp, K = self.config.laser, st.imp, batch.K
+        n = len(batch.chunks) * K
+        both = batch.both_rotors()
+        centers = [np.array(r.axis_offset_m) for r in rotors]
+        per_row = lambda values: np.repeat(np.array(values, float), n, axis=0)[:, None]   # noqa: E731
+        center = per_row(centers)                                          # (2 n, 1, 3)
+        center_room = per_row([st.to_room(c) for c in centers])
+        tilt = [r.fan_tilt_rad for r in rotors]
+        angle, ok = self._solve_crossings(st, batch)
+        t = both.time_of_angle(0, angle)                                   # (2 n, columns) ps offsets
+        for half in (slice(0, n), slice(n, 2 * n)):   # time division: the laser is dark outside the station's turns
+            ok[half] &= batch.lasers_on(t[half])
+        t_s = (np.concatenate([batch.origin_rows, batch.origin_rows])[:, None] + t) * 1e-12
         each = [obj.sensors_at_own_times(t_s[:, sl]) for obj, sl in zip(self.objects, self._slices)]
         pos_room = np.concatenate([e[0] for e in each], axis=1)
         pos = self._to_station_each(st, [e[0] for e in each])
@@ -751,20 +743,23 @@ class World:
         q = pos - center
         r = np.linalg.norm(q, axis=-1)
         cos_inc = -np.sum(nrm * q, -1) / r
-        in_fan = optics.fan_elevation(angle, q, axis) <= laser.fan_half_angle_rad
+        along = optics.along_rays(angle.reshape(2, n, -1), q.reshape(2, n, -1, 3)).reshape(2 * n, -1)
+        in_fan = optics.fan_elevation_of(along, q) <= laser.fan_half_angle_rad
         # drop, reflection, its delay, its gain: fixed draws, from each object's own stream, chunk by chunk
         u = np.concatenate([np.concatenate([obj.laser_rng[st.slot][axis].random((4, K, obj.constellation.size))
-                                            for _ in batch.chunks], axis=1) for obj in self.objects], axis=2)
+                                            for axis in (0, 1) for _ in batch.chunks], axis=1)
+                            for obj in self.objects], axis=2)
         blocked = np.concatenate([self._blocked(obj, e[0], np.broadcast_to(center_room, e[0].shape), e[2], e[3])
                                   for obj, e in zip(self.objects, each)], axis=1)
         lit = ok & in_fan & (cos_inc >= self._cos_fov) & ~blocked & (u[0] >= imp.drop_probability)
         # How fast the fan's plane passes the (moving) sensor: ds/dt = -cos(tilt) (u . q) da/dt + n . v.
-        rate = batch.angle_rate(axis, angle)
-        speed = np.cos(tilt) * np.sum(optics.central_ray(angle, axis) * q, -1) * rate       # m/ps
+        rate = both.angle_rate(0, angle)
+        cos_tilt = per_row([np.cos(t) for t in tilt])   # each as a scalar cos, as one rotor alone
+        speed = cos_tilt * along * rate                                    # m/ps
         moving = [k for k, obj in enumerate(self.objects) if not obj.trajectory.is_static]
         if moving:
             h = 1e-6  # a forward difference is plenty: n . v changes the width by < 1 %
-            fan_normal = optics.normal(angle, axis, tilt)
+            fan_normal = optics.normals(angle.reshape(2, n, -1), tilt).reshape(2 * n, -1, 3)
             for k in moving:
                 sl, obj = self._slices[k], self.objects[k]
                 p_plus = obj.positions_at_own_times(t_s[:, sl] + h)
@@ -780,11 +775,30 @@ class World:
         delay = (lo + (hi - lo) * u[2]) * 1e12
         glo, ghi = imp.reflection_gain
         gain = glo + (ghi - glo) * u[3]
+        rows = dict(t=t, ok=ok, lit=lit, refl=refl, sigma=sigma, amp=amp, delay=delay, gain=gain, pos=pos,
+                    pos_room=pos_room)
+        return [{k: v[half] for k, v in rows.items()} for half in (slice(0, n), slice(n, 2 * n))]
+
+    def _laser_chunk(self, st: _Station, axis: int, batch: ChunkBatch) -> list[dict]:
+        """Every object's laser light of rotor `axis` for each chunk of a batch (per chunk: sensor ->
+        light), and their crossings. Both rotors of a station make the same batch at the same time:
+        the first of them makes both rotors' rows and leaves the other's for it."""
+        if not self.objects:
+            return [{} for _ in batch.chunks]
+        key = (st.slot, batch.chunks[0].index, axis)
+        rows = self._rows.pop(key, None)
+        if rows is None:
+            both = self._laser_rows(st, batch)
+            self._rows[(st.slot, batch.chunks[0].index, 1 - axis)] = both[1 - axis]
+            rows = both[axis]
+        K = batch.K
+        t, ok, lit, refl, sigma, amp = rows["t"], rows["ok"], rows["lit"], rows["refl"], rows["sigma"], rows["amp"]
+        delay, gain = rows["delay"], rows["gain"]
         n_cols = len(self._col_object)
         order = self._object_major(K)
         keys = list(zip(self._col_object.tolist(), self._col_sensor.tolist()))
-        pos = pos.reshape(-1, 3)
-        pos_room = pos_room.reshape(-1, 3)
+        pos = rows["pos"].reshape(-1, 3)
+        pos_room = rows["pos_room"].reshape(-1, 3)
         out = []
         for j, ch in enumerate(batch.chunks):
             rows = slice(j * K, (j + 1) * K)
