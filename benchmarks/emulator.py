@@ -5,8 +5,9 @@
 One object with 4 sensors at 15 Hz (static and moving), then 1, 10 and 100 moving objects, so the
 cost per object x sensor shows, 100 objects over a short run (5 s: the light made ahead of time
 counts), the first moving case again taking the edges as numpy columns (what an Edge object per
-edge costs), and the steady cost of one object as `dualsweep run` steps it (10 minutes in 0.5 s
-steps, edges as columns: the light made ahead is a small part of it). Medians of several runs;
+edge costs), the steady cost of one object as `dualsweep run` steps it (10 minutes in 0.5 s
+steps, edges as columns: the light made ahead is a small part of it), and its start-up: a fresh
+world's first 20 ms step and a whole 10 s run. Medians of several runs;
 `rows()` for benchmarks/run.py. Time is the process's CPU time (the machine is shared; wall time
 under contention says little), advancing in 10 ms steps (unless a case says otherwise) as a consumer
 would.
@@ -62,7 +63,12 @@ CASES = [  # (label, preset, objects, moving, emulated seconds, edges as columns
     ("100 objects, moving, paper, 5 s run", "paper", 100, True, 5.0, False, STEP_S),
     ("1 object, moving, paper, edge columns", "paper", 1, True, 120.0, True, STEP_S),
     ("1 object, moving, paper, 600 s, 0.5 s steps", "paper", 1, True, 600.0, True, 0.5),
+    # Start-up: a fresh world's first 20 ms step (it makes the first chunk, 4.3 s of light) and a 10 s
+    # run in 0.2 s steps (three chunks, the last made a third beyond the run's end), as `dualsweep run`.
+    ("1 object, moving, paper, first 20 ms step", "paper", 1, True, 0.02, True, 0.02),
+    ("1 object, moving, paper, 10 s run, 0.2 s steps", "paper", 1, True, 10.0, True, 0.2),
 ]
+SHORT_REPEATS = 5   # a run under a second is repeated this many times more (its few ms are noisy)
 
 
 def rows(repeats: int = 3) -> list[dict]:
@@ -71,7 +77,7 @@ def rows(repeats: int = 3) -> list[dict]:
     for label, preset, n, moving, duration, columns, step_s in CASES:
         cfg = WorldConfig.from_table(_table(preset, n, moving))
         walls, edges = [], 0
-        for _ in range(repeats):
+        for _ in range(repeats * (SHORT_REPEATS if duration < 1 else 1)):
             wall, edges = _run(cfg, duration, columns, step_s)
             walls.append(wall)
         wall = statistics.median(walls)
