@@ -6,13 +6,17 @@ whole chunk of revolutions shortly before it starts, vectorised with numpy over 
 sensors at once; one front-end process turns the light of all stations into every sensor's
 comparator edges. `advance(until_ps)` runs the environment and hands out the edges before until_ps,
 exact and in order. With few sensors, a producer makes a batch of consecutive chunks at once (rows
-after rows, each with its own chunk's origin), so that a numpy call covers many revolutions.
+after rows, each with its own chunk's origin), so that a numpy call covers many revolutions. A
+station's two rotors make the same batch at the same time: the first of them solves both rotors'
+crossings and makes both rotors' light rows in one pass (R1's rows, then R2's) and leaves the other's
+rows for it; each still hands over its own crossings and light in its turn.
 
-Bit identity: batching objects, sensors and chunks changes no edge or crossing. Elementwise numpy
-maths gives each element the same bits whatever its neighbours, so only what is not elementwise stays
-per object, per chunk and per shape: trajectories' poses, frame changes (matrix products), the crossing
-solver's stopping rule (each object's own in each chunk), random draws (each object's and sensor's own
-stream, in the order of one chunk at a time), the order crossings are handed over in.
+Bit identity: batching objects, sensors, chunks and rotors changes no edge or crossing. Elementwise
+numpy maths gives each element the same bits whatever its neighbours, so only what is not elementwise
+stays per object, per chunk and per shape: trajectories' poses, frame changes (matrix products), the
+crossing solver's stopping rule (each object's own in each chunk, for each rotor), random draws (each
+object's and sensor's own stream, in the order of one chunk at a time), the order crossings are
+handed over in.
 
 Frames: trajectories, occluders, crossings' positions and `pose_at` are in the room frame; each
 station's optics work in its own frame (sensor positions and normals are taken into it). The front
