@@ -270,6 +270,33 @@ def _by_column(mask_t: np.ndarray, *fields_t: np.ndarray) -> tuple:
     return (bounds, *(f[mask_t] for f in fields_t))
 
 
+@dataclass(frozen=True, slots=True)
+class _LaserRows:
+    """One rotor's laser light of a batch of chunks, (B K, columns) rows: each crossing's time offset
+    (ps) from its chunk's origin, whether it was found and lit, its pulse (sigma ps, amplitude V,
+    reflection, its delay ps and gain) and the sensors' positions then (station and room frame, m)."""
+
+    t: np.ndarray
+    ok: np.ndarray
+    lit: np.ndarray
+    refl: np.ndarray
+    sigma: np.ndarray
+    amp: np.ndarray
+    delay: np.ndarray
+    gain: np.ndarray
+    pos: np.ndarray
+    pos_room: np.ndarray
+
+    def rows(self, which: slice) -> _LaserRows:
+        """The same fields' rows `which`."""
+        return _LaserRows(*(getattr(self, f.name)[which] for f in dataclasses.fields(self)))
+
+
+def _per_row(values, n: int) -> np.ndarray:
+    """(2 n, 1, ...): rotor k's value (values[k]) on each of its n rows, R1's rows then R2's."""
+    return np.repeat(np.array(values, float), n, axis=0)[:, None]
+
+
 class _Light:
     """Light reaching one sensor in one chunk: Gaussian laser pulses and rectangular sync floods."""
 
@@ -333,7 +360,7 @@ class World:
         for st in self.stations:
             st.timeline.keep = self._batch_max + 2
         self._crossing_parts: dict[int, list] = {}
-        self._rows: dict[tuple, dict] = {}   # (slot, batch's first chunk, axis): the other rotor's laser rows
+        self._rows: dict[tuple, _LaserRows] = {}   # (slot, batch's first chunk, axis): the other rotor's
         self._edges = _Pending(_EDGE_FIELDS, _make_edges)
         self._crossings = _Pending(_CROSSING_ROWS, _make_crossings)
         self._taken: list[Crossing] = []
@@ -720,10 +747,9 @@ class World:
         found = angle[:, iterated]   # a still sensor's angle is plane_angle's, in [0, 2 pi] as it is
         ok[:, iterated] &= (found >= 0) & (found < 2 * np.pi)
 
-    def _laser_rows(self, st: _Station, batch: ChunkBatch) -> list[dict]:
-        """Both rotors' laser light of a batch as (B K, columns) rows per rotor: each crossing's time
-        offset, whether it was found, lit, and its pulse (sigma, amplitude, reflection), with the
-        sensor positions then. Both rotors' rows side by side (R1's, then R2's): elementwise maths
+    def _laser_rows(self, st: _Station, batch: ChunkBatch) -> list[_LaserRows]:
+        """Both rotors' laser light of a batch, rotor by rotor. Both rotors' rows side by side (R1's,
+        then R2's): elementwise maths
         gives each element the bits it has alone, products and the pose per object, random draws per
         object, rotor and chunk in the order of one chunk at a time."""
         rotors = (st.config.azimuth_rotor, st.config.elevation_rotor)
@@ -731,9 +757,8 @@ class World:
         n = len(batch.chunks) * K
         both = batch.both_rotors()
         centers = [np.array(r.axis_offset_m) for r in rotors]
-        per_row = lambda values: np.repeat(np.array(values, float), n, axis=0)[:, None]   # noqa: E731
-        center = per_row(centers)                                          # (2 n, 1, 3)
-        center_room = per_row([st.to_room(c) for c in centers])
+        center = _per_row(centers, n)                                      # (2 n, 1, 3)
+        center_room = _per_row([st.to_room(c) for c in centers], n)
         tilt = [r.fan_tilt_rad for r in rotors]
         angle, ok = self._solve_crossings(st, batch)
         t = both.time_of_angle(0, angle)                                   # (2 n, columns) ps offsets
@@ -758,7 +783,7 @@ class World:
         lit = ok & in_fan & (cos_inc >= self._cos_fov) & ~blocked & (u[0] >= imp.drop_probability)
         # How fast the fan's plane passes the (moving) sensor: ds/dt = -cos(tilt) (u . q) da/dt + n . v.
         rate = both.angle_rate(0, angle)
-        cos_tilt = per_row([np.cos(t) for t in tilt])   # each as a scalar cos, as one rotor alone
+        cos_tilt = _per_row([np.cos(t) for t in tilt], n)   # each as a scalar cos, as one rotor alone
         speed = cos_tilt * along * rate                                    # m/ps
         moving = [k for k, obj in enumerate(self.objects) if not obj.trajectory.is_static]
         if moving:
@@ -779,9 +804,8 @@ class World:
         delay = (lo + (hi - lo) * u[2]) * 1e12
         glo, ghi = imp.reflection_gain
         gain = glo + (ghi - glo) * u[3]
-        rows = dict(t=t, ok=ok, lit=lit, refl=refl, sigma=sigma, amp=amp, delay=delay, gain=gain, pos=pos,
-                    pos_room=pos_room)
-        return [{k: v[half] for k, v in rows.items()} for half in (slice(0, n), slice(n, 2 * n))]
+        both_rows = _LaserRows(t, ok, lit, refl, sigma, amp, delay, gain, pos, pos_room)
+        return [both_rows.rows(slice(0, n)), both_rows.rows(slice(n, 2 * n))]
 
     def _laser_chunk(self, st: _Station, axis: int, batch: ChunkBatch) -> list[dict]:
         """Every object's laser light of rotor `axis` for each chunk of a batch (per chunk: sensor ->
@@ -790,19 +814,19 @@ class World:
         if not self.objects:
             return [{} for _ in batch.chunks]
         key = (st.slot, batch.chunks[0].index, axis)
-        rows = self._rows.pop(key, None)
-        if rows is None:
+        mine = self._rows.pop(key, None)
+        if mine is None:
             both = self._laser_rows(st, batch)
             self._rows[(st.slot, batch.chunks[0].index, 1 - axis)] = both[1 - axis]
-            rows = both[axis]
+            mine = both[axis]
         K = batch.K
-        t, ok, lit, refl, sigma, amp = rows["t"], rows["ok"], rows["lit"], rows["refl"], rows["sigma"], rows["amp"]
-        delay, gain = rows["delay"], rows["gain"]
+        t, ok, lit, refl, sigma, amp, delay, gain = (mine.t, mine.ok, mine.lit, mine.refl, mine.sigma, mine.amp,
+                                                     mine.delay, mine.gain)
         n_cols = len(self._col_object)
         order = self._object_major(K)
         keys = list(zip(self._col_object.tolist(), self._col_sensor.tolist()))
-        pos = rows["pos"].reshape(-1, 3)
-        pos_room = rows["pos_room"].reshape(-1, 3)
+        pos = mine.pos.reshape(-1, 3)
+        pos_room = mine.pos_room.reshape(-1, 3)
         out = []
         for j, ch in enumerate(batch.chunks):
             rows = slice(j * K, (j + 1) * K)
