@@ -60,6 +60,8 @@ _SPAWN_SPEED = 0.05          # m/s (and ω × radius): below it, still: motion b
 _MERGE_AGE = 30              # sweeps (1 s) before hypotheses may merge: until then P holds the start's spread
 _OTHERS_DECIDE_S = 1.0       # another station's angles used this recently decide the branch: no twins
 _EYE13 = np.eye(13)
+_POSE_BLOCK = 64             # pose buffers allocated at a time (_pose_buffer)
+_SWEEP_OUT_SIZE = nh.SW_POSE_OF + 1
 _new = object.__new__
 # the fields of a PoseEstimate in the C's pose buffer (host/native/ekf.h's EKF_PO_*)
 _PO_POS, _PO_R, _PO_Q = slice(nh.PO_POS, nh.PO_R), slice(nh.PO_R, nh.PO_Q), slice(nh.PO_Q, nh.PO_VEL)
@@ -286,6 +288,56 @@ class PoseTracker:
         t_c[0:n] = times_s
         return self._update_native(axis, angles, t_c, time_s, station, n, z_c)
 
+    def sweep_buffers(self):
+        """The C buffers (angles, times: N doubles each) ``update_buffered`` reads the next sweep from, or
+        None where it cannot take one now (no compiled code, no track yet, or adaptive noise): then ``update``."""
+        if self._native is None or not self._hyps or self.adaptive_noise:
+            return None
+        return self._z_c, self._times_c
+
+    def update_buffered(self, axis: int, time_s: float, station: int = 0) -> PoseEstimate | None:
+        """``update_unchecked`` of the sweep whose N angles and times the caller has just written into
+        ``sweep_buffers()`` (which must not have been None): the same result and state, with no list or
+        array made per sweep. The host pipeline's steady path fills them from a Sweep frame's bytes."""
+        nat = self._native
+        hyps, ptrs, tu, out = self._hyps, self._hyp_ptrs, self._tune(), self._sweep_out
+        count = len(hyps)
+        if count == 1:
+            ptrs[0] = hyps[0].ptr
+        else:
+            if count > len(ptrs):
+                ptrs = self._hyp_ptrs = nat.ffi.new("double *[]", 2 * count)
+            for k, h in enumerate(hyps):
+                ptrs[k] = h.ptr
+        key = station, axis
+        kept = self._z_kept.get(key)
+        if kept is None:    # this axis' latest angles, which the C copies out of the scratch buffer
+            kept = self._z_kept[key] = self._kept_buffer()
+        pose, pose_p = self._pose_buffer()
+        n = len(self._pts)
+        code = nat.lib.ekf_tracker_update_keep(ptrs, count, self._points_p, self._model_p[key], axis, self._z_c,
+                                               self._times_c, n, time_s, tu, out, pose_p, kept[1])
+        # _update_native's reads of the outputs, in one call
+        (t_state, best, accepted, gated, rms, nis, self.q_scale, self.noise_var, self._last_dt, seen, t_ref,
+         pose_ok, pose_of) = nat.ffi.unpack(out, _SWEEP_OUT_SIZE)
+        if code:
+            nh.raise_for(code)
+        self._last[key] = (kept[0], None, t_ref)
+        if seen:
+            self._reported = int(best)   # as _best_index, which update calls only with angles
+            if accepted:
+                self._nis = nis = 0.8 * self._nis + 0.2 * nis     # _adapt, inline
+                self.q_scale = (min(1.0, self.q_scale * 3.0) if nis > _NIS_HIGH
+                                else max(self.quiet_ratio, self.q_scale * _Q_DECAY))
+                self.last_used[station] = t_ref
+                if count == 1 and pose_ok and (axis != 1 or n != 3):
+                    # _finish_sweep's common case: accepted, one hypothesis, no twins to look for
+                    self._rejected = 0
+                    self._reported = 0
+                    return self._pose_estimate(pose, max(t_ref, t_state), rms, _GATED if gated else 0)
+        return self._finish_sweep(station, axis, int(seen), t_ref, t_state, bool(accepted), bool(gated),
+                                  rms if accepted else math.nan, pose if pose_ok else None, hyps[int(pose_of)])
+
     def _update_native(self, axis, z, times, t0, station, n, z_c=None):
         """update with a track and fixed noise, in one call to the C: the sweep's times, the prediction,
         _update_one of every hypothesis and the pose of the best."""
@@ -295,12 +347,12 @@ class PoseTracker:
             ptrs = self._hyp_ptrs = ffi.new("double *[]", 2 * len(hyps))
         for k, h in enumerate(hyps):
             ptrs[k] = h.ptr
-        pose = np.empty(lib.EKF_POSE_OUT_SIZE)
+        pose, pose_p = self._pose_buffer()
         if z_c is None:     # update's arrays; else (update_unchecked) z_c and times are the C buffers
             z_c = ffi.from_buffer("double[]", np.ascontiguousarray(z))
             times = ffi.NULL if times is None else ffi.from_buffer("double[]", np.ascontiguousarray(times))
         code = lib.ekf_tracker_update(ptrs, len(hyps), self._points_p, self._model_p[station, axis], axis, z_c,
-                                      times, n, t0, tu, out, ffi.from_buffer("double[]", pose))
+                                      times, n, t0, tu, out, pose_p)
         self.q_scale, self.noise_var, self._last_dt = out[nh.SW_Q_SCALE], out[nh.SW_NOISE_VAR], out[nh.SW_LAST_DT]
         if code:
             nh.raise_for(code)
@@ -313,14 +365,14 @@ class PoseTracker:
             if accepted:
                 self._adapt(out[nh.SW_NIS], None, None, None)
                 self.last_used[station] = t_ref
-        single = len(hyps) == 1 and out[nh.SW_POSE_OK]
         return self._finish_sweep(station, axis, seen, t_ref, out[nh.SW_T_STATE], accepted,
                                   bool(out[nh.SW_GATED]), out[nh.SW_RMS] if accepted else math.nan,
-                                  pose if single else None)
+                                  pose if out[nh.SW_POSE_OK] else None, hyps[int(out[nh.SW_POSE_OF])])
 
-    def _finish_sweep(self, station, axis, seen, t_ref, t_state, accepted_any, gated_any, rms, pose=None):
+    def _finish_sweep(self, station, axis, seen, t_ref, t_state, accepted_any, gated_any, rms, pose=None,
+                      pose_of=None):
         """update's policy after the hypotheses' updates: flags, loss and restart, pruning, twins, the
-        estimate. ``pose``: the C's pose out of the one hypothesis, if it had just one."""
+        estimate. ``pose``: the C's pose out of hypothesis ``pose_of`` after its update, if it wrote one."""
         flags = 0
         hyps = self._hyps
         if gated_any:
@@ -343,10 +395,7 @@ class PoseTracker:
             self._prune()
         if axis == 1 and len(self.points) == 3 and len(self._hyps) < _MAX_HYPOTHESES:
             self._spawn_twins(station, t_ref)
-        if pose is not None and len(self._hyps) == 1 and self._hyps[0] is hyps[0]:
-            self._reported = 0
-            return self._pose_estimate(pose, max(t_ref, t_state), rms, flags)
-        return self._estimate(max(t_ref, t_state), rms, flags)
+        return self._estimate(max(t_ref, t_state), rms, flags, pose, pose_of)
 
     def update_crossing(self, station: int, axis: int, sensor: int, angle: float,
                         time_s: float) -> PoseEstimate | None:
@@ -379,10 +428,10 @@ class PoseTracker:
         # The process noise follows the mean NIS of a whole sweep, as with update: one angle's χ²(1)
         # is too noisy a test, and the decay per update would run n times faster.
         new_sweep = (station, axis) != self._sweep_key or len(self._sweep_nis) >= n
-        pose = None
+        pose = pose_of = None
         if self._native is not None:
-            accepted, gated, rms, t_state, pose = self._crossing_native(station, axis, sensor, angle, t, escape,
-                                                                        new_sweep)
+            accepted, gated, rms, t_state, pose, pose_of = self._crossing_native(station, axis, sensor, angle, t,
+                                                                                 escape, new_sweep)
             results, best = [(accepted, gated, rms)], 0
         else:
             self._last_dt = max(t - self._hyps[0].t, 0.0)
@@ -422,15 +471,12 @@ class PoseTracker:
             self._prune()
         if axis == 1 and n == 3 and len(self._hyps) < _MAX_HYPOTHESES:
             self._spawn_twins(station, t)
-        if pose is not None and len(self._hyps) == 1 and self._hyps[0] is hyps[0]:
-            self._reported = 0
-            return self._pose_estimate(pose, max(t, t_state), rms, flags)
-        return self._estimate(max(t, t_state), rms, flags)
+        return self._estimate(max(t, t_state), rms, flags, pose, pose_of)
 
     def _crossing_native(self, station, axis, sensor, angle, t, escape, new_sweep):
         """update_crossing's prediction, new-sweep reset and _update_crossing_one of every hypothesis in
-        one call to the C: (accepted, gated, rms) of the best, t_state, the pose buffer (None: not one
-        hypothesis, or no quaternion)."""
+        one call to the C: (accepted, gated, rms) of the best, t_state, the pose buffer (None: no
+        quaternion) and the hypothesis it is of."""
         q_predict = self.q_scale      # the prediction runs before the new sweep's adaptation
         pbb = -1.0                    # C: no new sweep
         if new_sweep:
@@ -445,9 +491,9 @@ class PoseTracker:
         for k, h in enumerate(hyps):
             ptrs[k] = h.ptr
         tu[nh.TU_ESCAPE] = escape
-        pose = np.empty(lib.EKF_POSE_OUT_SIZE)
+        pose, pose_p = self._pose_buffer()
         code = lib.ekf_tracker_crossing(ptrs, len(hyps), self._points_p, self._model_p[station, axis], axis, angle,
-                                        sensor, t, q_predict, pbb, tu, out, ffi.from_buffer("double[]", pose))
+                                        sensor, t, q_predict, pbb, tu, out, pose_p)
         self.q_scale, self.noise_var, self._last_dt = out[nh.CR_Q_SCALE], out[nh.CR_NOISE_VAR], out[nh.CR_LAST_DT]
         if code:
             nh.raise_for(code)
@@ -455,9 +501,8 @@ class PoseTracker:
         accepted = bool(out[nh.CR_ACCEPTED])
         if accepted:
             self._sweep_nis.append(out[nh.CR_D2])
-        single = len(hyps) == 1 and out[nh.CR_POSE_OK]
         return (accepted, bool(out[nh.CR_GATED]), out[nh.CR_RMS] if accepted else math.nan, out[nh.CR_T_STATE],
-                pose if single else None)
+                pose if out[nh.CR_POSE_OK] else None, hyps[int(out[nh.CR_POSE_OF])])
 
     # -- internals ---------------------------------------------------------------------------
 
@@ -504,8 +549,8 @@ class PoseTracker:
         z_other, _, t_other = self._last[other]
         if abs(t_ref - t_other) > self.max_pair_gap_s:
             return None
-        az, el = (np.asarray(self._last[station, 0][0], float),   # update_unchecked keeps what it was given
-                  np.asarray(self._last[station, 1][0], float))
+        # copies: update_unchecked keeps what it was given, update_buffered its own buffers
+        az, el = np.array(self._last[station, 0][0], float), np.array(self._last[station, 1][0], float)
         prev = self._initial if self._initial is not None else self._previous_pose()
         pose = self.stations[station]
         moved = not pose.is_identity
@@ -672,6 +717,8 @@ class PoseTracker:
         self._sweep_out = ffi.new("double[]", lib.lib.EKF_SWEEP_OUT_SIZE)
         self._crossing_out = ffi.new("double[]", lib.lib.EKF_CROSSING_OUT_SIZE)
         self._hyp_ptrs = ffi.new("double *[]", 8)
+        self._z_kept = {}
+        self._new_pose_block()
         self._tuning[nh.TU_MAX_NOISE_VAR] = _MAX_NOISE_VAR
 
     def _tune(self):
@@ -756,8 +803,10 @@ class PoseTracker:
 
     def _best_index(self) -> int:
         """The hypothesis to report: the most likely one (lowest score)."""
-        if len(self._hyps) > 1:
-            self._reported = min(range(len(self._hyps)), key=lambda k: self._hyps[k].score)
+        hyps = self._hyps
+        if len(hyps) > 1:
+            scores = [h.score for h in hyps]
+            self._reported = min(range(len(hyps)), key=scores.__getitem__)
         else:
             self._reported = 0
         return self._reported
@@ -766,16 +815,20 @@ class PoseTracker:
         """Sequential probability ratio test: a hypothesis whose likelihood ratio to the best has
         fallen below e^(−prune_score/2) is dropped; hypotheses that have converged onto one
         another (closer than their own uncertainty, once that is no longer the start's) merge."""
-        if len(self._hyps) < 2:
+        hyps = self._hyps
+        if len(hyps) < 2:
             return
-        best = min(h.score for h in self._hyps)
-        age = self._hyps[0].age
+        scores = [h.score for h in hyps]    # read once (sorting by index compares the same keys)
+        best = min(scores)
+        age = hyps[0].age
         # The merge test costs a 12×12 solve per pair: every fourth sweep is soon enough, but
         # always before the cap, so that a duplicate never displaces a distinct hypothesis.
-        merge = age >= _MERGE_AGE and (age % 4 == 0 or len(self._hyps) > _MAX_HYPOTHESES)
+        merge = age >= _MERGE_AGE and (age % 4 == 0 or len(hyps) > _MAX_HYPOTHESES)
         kept: list[Hypothesis] = []
-        for h in sorted(self._hyps, key=lambda h: h.score):
-            if h.score - best >= self.prune_score or (merge and any(_close(h, k) for k in kept)):
+        prune_score = self.prune_score
+        for i in sorted(range(len(hyps)), key=scores.__getitem__):
+            h = hyps[i]
+            if scores[i] - best >= prune_score or (merge and any(_close(h, k) for k in kept)):
                 continue
             kept.append(h)
         if age >= _MERGE_AGE:
@@ -783,14 +836,17 @@ class PoseTracker:
         self._hyps = kept
         self._reported = 0
 
-    def _estimate(self, t, rms, flags) -> PoseEstimate:
+    def _estimate(self, t, rms, flags, pose=None, pose_of=None) -> PoseEstimate:
+        """The estimate of the best hypothesis. ``pose``: the C's pose buffer, already filled from hypothesis
+        ``pose_of`` after its update (its state unchanged since): used where that is the best one."""
         h = self._hyps[self._best_index()]
         if self._native is not None:
-            o = np.empty(self._native.lib.EKF_POSE_OUT_SIZE)
-            code = self._native.lib.ekf_pose_out(h.ptr, self._native.ffi.from_buffer("double[]", o))
-            if code:
-                nh.raise_for(code)
-            return self._pose_estimate(o, t, rms, flags)
+            if pose is None or h is not pose_of:
+                pose, pose_p = self._pose_buffer()
+                code = self._native.lib.ekf_pose_out(h.ptr, pose_p)
+                if code:
+                    nh.raise_for(code)
+            return self._pose_estimate(pose, t, rms, flags)
         ambiguous = len(self._hyps) > 1
         if ambiguous:
             flags = int(flags) | _AMBIGUOUS
@@ -812,14 +868,43 @@ class PoseTracker:
         if ambiguous:
             flags = int(flags) | _AMBIGUOUS
         self._last_pose = o     # (R, p) taken out of it when a restart asks (_previous_pose)
+        k = self._pose_next     # o is that row of the block: the C's next pose goes into the next row
+        self._pose_next = k + 1
+        position, rotation, quaternion, velocity, omega, covariance = self._pose_fields
         # Built as PoseEstimate's __init__ would (the same fields, in order), without its frozen setattrs:
         # the estimate is made once per sweep or crossing, and the generated __init__ costs twice this.
         estimate = _new(PoseEstimate)
-        estimate.__dict__.update(time_s=t, position=o[_PO_POS], rotation=o[_PO_R].reshape(3, 3),
-                                 quaternion=o[_PO_Q], velocity=o[_PO_VEL], angular_velocity=o[_PO_OMEGA],
-                                 covariance=o[_PO_COV].reshape(6, 6), rms_residual=rms, ambiguous=ambiguous,
-                                 flags=int(flags))
+        estimate.__dict__.update(time_s=t, position=position[k], rotation=rotation[k], quaternion=quaternion[k],
+                                 velocity=velocity[k], angular_velocity=omega[k], covariance=covariance[k],
+                                 rms_residual=rms, ambiguous=ambiguous, flags=int(flags))
         return estimate
+
+    def _pose_buffer(self):
+        """The row of the pose block the C writes the next pose into, and its pointer. A row is handed to
+        one estimate (_pose_estimate moves on to the next) and never written again: the estimate's arrays
+        are views of it. Blocks of _POSE_BLOCK rows: one allocation per that many poses, not one per pose."""
+        k = self._pose_next
+        if k == _POSE_BLOCK:
+            self._new_pose_block()
+            k = 0
+        return self._pose_rows[k], self._pose_ptrs[k]
+
+    def _new_pose_block(self) -> None:
+        size = self._native.lib.EKF_POSE_OUT_SIZE
+        block = np.empty((_POSE_BLOCK, size))
+        base = self._native.ffi.from_buffer("double[]", block)
+        self._pose_block_p = base   # keeps the block's buffer alive for the row pointers
+        self._pose_rows = list(block)
+        self._pose_ptrs = [base + k * size for k in range(_POSE_BLOCK)]
+        # Each PoseEstimate field, across the rows: one index per field and pose, no slicing or reshaping.
+        self._pose_fields = (block[:, _PO_POS], block[:, _PO_R].reshape(_POSE_BLOCK, 3, 3), block[:, _PO_Q],
+                             block[:, _PO_VEL], block[:, _PO_OMEGA], block[:, _PO_COV].reshape(_POSE_BLOCK, 6, 6))
+        self._pose_next = 0
+
+    def _kept_buffer(self):
+        """A buffer for one (station, axis)' latest angles (update_buffered's copy): the array and its pointer."""
+        z = np.full(len(self._pts), np.nan)
+        return z, self._native.ffi.from_buffer("double[]", z)
 
 
 def _close(a: Hypothesis, b: Hypothesis, limit: float | None = None) -> bool:

@@ -41,9 +41,10 @@ import numpy as np
 import protocol
 from protocol import (BaseStationInfo, Constellation, Crossing, DecodeError, DeviceInfo, Nack, PulseFlags, SensorPulse,
                       SetStream, Status, StreamMode, Sweep, SweepStart)
-from protocol.messages import CROSSING_WIDTH_MAX
+from protocol.messages import CROSSING_WIDTH_MAX, PULSE_SIZE, SWEEP_HEAD, SWEEP_HEAD_SIZE
 from protocol.session import HostSession
 
+from . import native
 from .config import HostConfig
 from .filter import PoseEstimate, PoseTracker, TrackFlags
 from .measurement import IDEAL, IDENTITY, Calibration, StationPose, angle_resolution, sweep_angles_times
@@ -62,6 +63,8 @@ POSE_RATE_WINDOW_S = 2.0
 FOREIGN_SHARE = 0.25
 FOREIGN_CHECK_PULSES = 400
 _new = object.__new__
+_SWEEP_HEAD = SWEEP_HEAD.unpack_from
+_PULSE_FLAGS_AT = SWEEP_HEAD_SIZE + PULSE_SIZE - 1     # a pulse's flags byte: the last of its 9
 
 
 class CalibrationSource(Enum):
@@ -248,7 +251,14 @@ class HostPipeline:
                  config: HostConfig | None = None):
         self.config = config or HostConfig()
         self._constellations = constellations
-        self._decoder = protocol.Decoder()
+        # With the compiled tracker, Sweep frames reach the steady path as bytes (_steady_frame), whose C
+        # reads their pulses (host/native/sweep.c, centre timing); otherwise they are decoded as always.
+        self._native = native.library() if self.config.timing == "centre" else None
+        self._decoder = protocol.Decoder(raw_sweeps=self._native is not None)
+        if self._native is not None:
+            self._sweep_counts = self._native.ffi.new("int[2]")        # a frame's SEEN pulses, MULTIPLE of them
+            self._sweep_mask = self._native.ffi.new("uint64_t[1]")     # ... which sensors were SEEN
+        self._seen_of: dict[tuple[int, int], tuple[bool, ...]] = {}    # (sensors, mask) -> PoseOutput.seen
         self.devices: dict[int, _Device] = {}
         self.stats = PipelineStats()
         self._events: list[HostEvent] = []
@@ -270,7 +280,13 @@ class HostPipeline:
         out: list[PoseOutput] = []
         stats = self.stats
         for item in self._decoder.feed(data):
-            if type(item) is Crossing:
+            if type(item) is tuple:     # a Sweep frame, its payload checked but not decoded (raw_sweeps)
+                stats.frames_ok += 1
+                if not self._steady_frame(item, out):
+                    sweep = Sweep.unpack(*item)
+                    if not self._steady_sweep(sweep, out):
+                        self._message(sweep, out)
+            elif type(item) is Crossing:
                 stats.frames_ok += 1
                 if not self._steady_crossing(item, out):
                     self._message(item, out)
@@ -299,7 +315,7 @@ class HostPipeline:
     def link_reset(self, arrival_s: float) -> None:
         """The link reconnected: forget the half frame in the decoder (the stream resumes elsewhere)."""
         self._now = arrival_s
-        self._decoder = protocol.Decoder()
+        self._decoder = protocol.Decoder(raw_sweeps=self._decoder.raw_sweeps)
         self.stats.link_resets += 1
 
     def connect(self, arrival_s: float, stream: SetStream | None = None) -> bytes:
@@ -520,6 +536,69 @@ class HostPipeline:
             out.append(_pose_output(dev.id, estimate.time_s, self._now, seq, sweep.sweep_index, sweep.axis,
                                     estimate, tuple(seen_flags), 0 in dev.calibrations,
                                     0, _STATION_0, None))
+            stats.poses += 1
+            stats.last_residual = float(estimate.rms_residual)
+        return True
+
+    def _steady_frame(self, frame: tuple[bytes, int, int], out: list[PoseOutput]) -> bool:
+        """_steady_sweep for a Sweep frame still in bytes, ``(payload, seq, device)`` (the decoder's raw_sweeps):
+        the same checks and effects in the same order, its pulses read by the C (host/native/sweep.c) straight
+        into the tracker's buffers, so no SensorPulse, Sweep, list or array is made per sweep. False, having
+        changed nothing, where a check fails or the tracker cannot take a sweep so (no track yet, no compiled
+        code): the frame is then decoded and goes _steady_sweep or _message."""
+        payload, seq, device = frame
+        dev = self.devices.get(device)
+        if dev is None or not self._one_station:    # (session.receive: a Sweep answers no command)
+            return False
+        info, tracker, last_sync, last_seq = dev.info, dev.tracker, dev.last_sync_tick, dev.last_seq
+        if info is None or type(tracker) is not PoseTracker or last_sync is None or last_seq is None:
+            return False
+        buffers = tracker.sweep_buffers()
+        if buffers is None:
+            return False
+        axis, station, n, _, index, sync, period_ticks = _SWEEP_HEAD(payload)
+        constellation = dev.constellation
+        if ((seq - last_seq - 1) & 0xFFFF or constellation is None or station != 0 or sync < last_sync
+                or period_ticks <= 0 or n != constellation.size or 0 not in dev.periods):
+            return False
+        period = dev.period_ticks
+        tick_hz = info.timer_clock_hz / (info.prescaler + 1)    # DeviceInfo.tick_hz
+        if (period and abs(period_ticks - period) > PERIOD_CHANGE * period) or not tick_hz > 0:
+            return False
+        # The angles and times _steady_sweep computes (centre timing), _count_multiple's counts and the SEEN
+        # sensors, into the tracker's scratch buffers (no state of either changes here).
+        counts, mask = self._sweep_counts, self._sweep_mask
+        if self._native.lib.sweep_centre_angles(payload, n, sync, 2.0 * math.pi / period_ticks, tick_hz, *buffers,
+                                                counts, mask):
+            return False
+        # What _message, _sweep, _window_opens and _use_sweep do with it, in their order.
+        dev.last_seq = seq
+        stats = self.stats
+        stats.sweeps += 1
+        seen = counts[0]
+        slot = dev.slots.get(0)
+        if slot is None or slot[0] + seen >= FOREIGN_CHECK_PULSES:
+            self._count_multiple(dev, 0, [payload[_PULSE_FLAGS_AT + PULSE_SIZE * i] for i in range(n)])
+        else:
+            slot[0] += seen
+            slot[1] += counts[1]
+        by_station = stats.sweeps_by_station
+        by_station[0] = by_station.get(0, 0) + 1
+        dev.last_sync_tick = sync
+        dev.last_sync[0] = sync
+        try:
+            estimate = tracker.update_buffered(axis, sync / tick_hz)
+        except (ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
+            self._solver_error(dev, f"sweep {index}", exc)
+            return True
+        stats.sweeps_used += 1
+        if estimate is not None:
+            key = n, mask[0]
+            seen_flags = self._seen_of.get(key)
+            if seen_flags is None:  # per sensor: SEEN (tuples kept, not rebuilt per sweep)
+                seen_flags = self._seen_of[key] = tuple(bool(key[1] >> i & 1) for i in range(n))
+            out.append(_pose_output(dev.id, estimate.time_s, self._now, seq, index, axis, estimate, seen_flags,
+                                    0 in dev.calibrations, 0, _STATION_0, None))
             stats.poses += 1
             stats.last_residual = float(estimate.rms_residual)
         return True

@@ -13,8 +13,8 @@ from enum import Enum
 
 from cobs import cobs
 
-from .messages import (COMMAND_FLAG, MESSAGE_CLASSES, PROTOCOL_VERSION, Message, Nack, NackReason, PayloadError,
-                       PayloadValueError)
+from .messages import (COMMAND_FLAG, MESSAGE_CLASSES, PROTOCOL_VERSION, PULSE_SIZE, SWEEP_HEAD_SIZE, Axis,
+                       Message, MessageType, Nack, NackReason, PayloadError, PayloadValueError)
 
 HEADER = struct.Struct("<BBHHH")
 CRC = struct.Struct("<I")
@@ -29,6 +29,7 @@ MAX_COMMAND_FRAME = 64
 # checks a frame without slicing off its CRC.
 CRC_RESIDUE = 0x2144DF1C
 _VERSION_BYTE = bytes([PROTOCOL_VERSION])
+_SWEEP_TYPE = int(MessageType.SWEEP)
 
 
 def encode(message: Message) -> bytes:
@@ -72,11 +73,18 @@ class DecodeError:
 
 
 class Decoder:
-    """Bytes in, messages and DecodeError events out; never raises, never blocks."""
+    """Bytes in, messages and DecodeError events out; never raises, never blocks.
 
-    def __init__(self) -> None:
+    ``raw_sweeps``: each Sweep frame comes out undecoded, as a tuple ``(payload, seq, device)`` whose
+    payload has passed every check Sweep.unpack makes (its length for its pulse count, the axis), for a
+    caller that reads the pulses itself (the host pipeline's steady path) and ``Sweep.unpack(*it)`` else.
+    Everything else (other types, damaged frames, their order) is as without it.
+    """
+
+    def __init__(self, *, raw_sweeps: bool = False) -> None:
         self._tail = b""   # the unfinished frame's last bytes, at most MAX_ENCODED
         self._dropped = 0  # bytes of the unfinished frame dropped to keep the buffer bounded
+        self.raw_sweeps = raw_sweeps
 
     def feed(self, data: bytes) -> list[Message | DecodeError]:
         """Decode every frame completed by ``data``, in order; keep the unfinished tail."""
@@ -90,6 +98,7 @@ class Decoder:
         crc32 = zlib.crc32
         header = HEADER.unpack_from
         append = out.append
+        raw = _SWEEP_TYPE if self.raw_sweeps else -1
         for chunk in chunks:
             if dropped:
                 out += _reject(chunk, dropped)
@@ -109,6 +118,11 @@ class Decoder:
                 version, mtype, seq, device, length = header(body)
                 cls = classes.get(mtype)
                 if version == PROTOCOL_VERSION and length == len(body) - MIN_FRAME and cls is not None:
+                    # Sweep.unpack's checks: the head, the length for the pulse count (body[10]), the axis (body[8])
+                    if mtype == raw and length >= SWEEP_HEAD_SIZE and length == SWEEP_HEAD_SIZE + \
+                            PULSE_SIZE * body[10] and body[8] <= Axis.ELEVATION:
+                        append((body[8:-4], seq, device))
+                        continue
                     try:
                         append(cls.unpack(body[8:-4], seq, device))
                         continue

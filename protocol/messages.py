@@ -141,6 +141,9 @@ _BASE_STATION_INFO = struct.Struct("<BI8i")
 _SWEEP_START = struct.Struct("<BBIQI")
 _CROSSING = struct.Struct("<BBBHIH")
 _SWEEP_BY_COUNT: dict[int, struct.Struct] = {}  # a whole Sweep payload's layout per pulse count: one unpack
+SWEEP_HEAD = _SWEEP                 # a Sweep payload's head: axis, base_station, n, flags, index, sync, period
+SWEEP_HEAD_SIZE = _SWEEP.size       # bytes, then per pulse rise u32, fall u32, flags u8
+PULSE_SIZE = _PULSE.size
 
 
 def _sweep_struct(n: int) -> struct.Struct:

@@ -1,4 +1,5 @@
-"""cffi builder (API mode, out of line) of host.native._ekf, the tracker's EKF algebra in C.
+"""cffi builder (API mode, out of line) of host.native._ekf: the tracker's EKF algebra in C (ekf.c) and a
+Sweep frame's pulses to angles and times for the host pipeline's steady path (sweep.c).
 
 setup.py lists it as "host/native/build.py:ffibuilder", so `pip install` compiles it (a source checkout:
 ``python setup.py build_ext --inplace``). -O2 -ffp-contract=off and no -ffast-math: the C must round
@@ -39,10 +40,16 @@ int ekf_update_sweep(double *s, const double *points, const double *model, int a
                      const double *tl, int n, double t_state, const double *tuning, double *out);
 int ekf_update_crossing(double *s, const double *points, const double *model, int axis, double angle,
                         int sensor, double dt, const double *tuning, double *out);
+int ekf_tracker_update_keep(double *const *hyps, int nh, const double *points, const double *model, int axis,
+                            const double *z, const double *times, int n, double t0, double *tuning, double *out,
+                            double *pose, double *z_keep);
+#define SWEEP_MAX_PULSES ...
+int sweep_centre_angles(const char *payload, int n, uint64_t sync, double scale, double tick_hz, double *z,
+                        double *times, int *counts, uint64_t *seen_mask);
 """)
 ffibuilder.set_source(
-    "host.native._ekf", '#include "ekf.h"',
-    sources=[str((_HERE / "ekf.c").relative_to(_ROOT))],
+    "host.native._ekf", '#include "ekf.h"\n#include "sweep.h"',
+    sources=[str((_HERE / name).relative_to(_ROOT)) for name in ("ekf.c", "sweep.c")],
     include_dirs=[str(_HERE.relative_to(_ROOT))],
     extra_compile_args=["-O2", "-ffp-contract=off", "-fno-fast-math", "-std=c99"],
     libraries=["m"],

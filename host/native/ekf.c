@@ -755,7 +755,20 @@ int ekf_tracker_update(double *const *hyps, int nh, const double *points, const 
             best = k;
     /* a rotation with no quaternion (a diverged state) is the Python's to report */
     out[EKF_SW_POSE_OK] = ekf_pose_out(hyps[best], pose) == EKF_OK;
+    out[EKF_SW_POSE_OF] = best;
     return EKF_OK;
+}
+
+/* ekf_tracker_update, and on success the sweep's angles copied into z_keep (the tracker keeps each axis'
+ * latest angles for a restart, and z is a scratch buffer the next sweep overwrites). */
+int ekf_tracker_update_keep(double *const *hyps, int nh, const double *points, const double *model, int axis,
+                            const double *z, const double *times, int n, double t0, double *tuning, double *out,
+                            double *pose, double *z_keep)
+{
+    int err = ekf_tracker_update(hyps, nh, points, model, axis, z, times, n, t0, tuning, out, pose);
+    if (!err)
+        memcpy(z_keep, z, (size_t)n * sizeof(double));
+    return err;
 }
 
 /* scalar.rotation_vector: axis times angle (|v| <= pi) of a row-major rotation. */
@@ -873,5 +886,6 @@ int ekf_tracker_crossing(double *const *hyps, int nh, const double *points, cons
         if (hyps[k][EKF_SCORE] < hyps[report][EKF_SCORE])
             report = k;
     out[EKF_CR_POSE_OK] = ekf_pose_out(hyps[report], pose) == EKF_OK;
+    out[EKF_CR_POSE_OF] = report;
     return EKF_OK;
 }

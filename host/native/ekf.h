@@ -76,7 +76,8 @@
 #define EKF_SW_N_SEEN 9        /* ekf_tracker_update: the sweep's seen sensors */
 #define EKF_SW_T_REF 10        /* ... and its reference time (its last crossing), s */
 #define EKF_SW_POSE_OK 11      /* ... 1: the pose of the best hypothesis is written */
-#define EKF_SWEEP_OUT_SIZE 12
+#define EKF_SW_POSE_OF 12      /* ... the index of that hypothesis (the first lowest score after the update) */
+#define EKF_SWEEP_OUT_SIZE 13
 
 /* outputs of a tracker's crossing (all hypotheses) */
 #define EKF_CR_T_STATE 0       /* the state's time after the prediction, s */
@@ -89,7 +90,8 @@
 #define EKF_CR_NOISE_VAR 7     /* ... its angle noise variance */
 #define EKF_CR_LAST_DT 8       /* the prediction's step, s */
 #define EKF_CR_POSE_OK 9       /* 1: the pose of the best hypothesis after the update is written */
-#define EKF_CROSSING_OUT_SIZE 10
+#define EKF_CR_POSE_OF 10      /* ... the index of that hypothesis */
+#define EKF_CROSSING_OUT_SIZE 11
 
 #define EKF_MAX_SENSORS 64
 
@@ -109,6 +111,9 @@ int ekf_tracker_update(double *const *hyps, int nh, const double *points, const 
 int ekf_tracker_crossing(double *const *hyps, int nh, const double *points, const double *model, int axis,
                          double angle, int sensor, double t, double q_predict, double new_sweep_pbb,
                          double *tuning, double *out, double *pose);
+int ekf_tracker_update_keep(double *const *hyps, int nh, const double *points, const double *model, int axis,
+                            const double *z, const double *times, int n, double t0, double *tuning, double *out,
+                            double *pose, double *z_keep);
 int ekf_pose_out(const double *s, double *out);
 int ekf_close(const double *a, const double *b, double limit);
 int ekf_predict(double *s, double t, double q_acc, double q_ang);

@@ -20,8 +20,9 @@ TU_NOISE_VAR, TU_GATE2, TU_Q_SCALE, TU_ADAPTIVE, TU_IS_BEST, TU_SCORED = 0, 1, 2
 TU_LAST_DT, TU_Q_ACC, TU_Q_ANG, TU_MAX_NOISE_VAR, TU_COMMON, TU_ESCAPE = 6, 7, 8, 9, 10, 11
 OUT_ACCEPTED, OUT_GATED, OUT_RMS, OUT_NIS, OUT_Q_SCALE, OUT_NOISE_VAR, OUT_D2 = 0, 1, 2, 3, 4, 5, 6
 SW_T_STATE, SW_BEST, SW_ACCEPTED, SW_GATED, SW_RMS, SW_NIS, SW_Q_SCALE, SW_NOISE_VAR, SW_LAST_DT = range(9)
-SW_N_SEEN, SW_T_REF, SW_POSE_OK = 9, 10, 11
-CR_T_STATE, CR_BEST, CR_ACCEPTED, CR_GATED, CR_RMS, CR_D2, CR_Q_SCALE, CR_NOISE_VAR, CR_LAST_DT, CR_POSE_OK = range(10)
+SW_N_SEEN, SW_T_REF, SW_POSE_OK, SW_POSE_OF = 9, 10, 11, 12
+(CR_T_STATE, CR_BEST, CR_ACCEPTED, CR_GATED, CR_RMS, CR_D2, CR_Q_SCALE, CR_NOISE_VAR, CR_LAST_DT, CR_POSE_OK,
+ CR_POSE_OF) = range(11)
 # ekf.h's pose out: what a PoseEstimate holds, then the (p, R) the tracker keeps
 PO_POS, PO_R, PO_Q, PO_VEL, PO_OMEGA, PO_COV, PO_LAST_POS, PO_LAST_R = 0, 3, 12, 16, 19, 22, 58, 61
 _POSE_FLAT = STATE_P + (np.r_[0:3, 6:9][:, None] * 12 + np.r_[0:3, 6:9]).ravel()
@@ -92,7 +93,8 @@ class NativeHypothesis:
         self._Pxb[...] = value
 
     def _scalar(k: int, doc: str):   # noqa: N805 - a property factory used in the class body
-        return property(lambda self: float(self.state[k]),
+        # read through the C pointer: the same double as float(state[k]), without numpy's scalar
+        return property(lambda self: self.ptr[k],
                         lambda self, value: self.state.__setitem__(k, value), doc=doc)
 
     t = _scalar(STATE_T, "The state's time, s.")
@@ -104,7 +106,7 @@ class NativeHypothesis:
     @property
     def age(self) -> int:
         """Updates the hypothesis has had."""
-        return int(self.state[STATE_AGE])
+        return int(self.ptr[STATE_AGE])
 
     @age.setter
     def age(self, value: int) -> None:

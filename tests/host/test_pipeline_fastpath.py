@@ -134,7 +134,7 @@ def _run(pieces, config, constellation, *, steady: bool, connect: bool):
     pipeline = HostPipeline(constellation, config)
     taken = [0]
     if steady:
-        for name in ("_steady_sweep", "_steady_crossing", "_steady_sweep_start"):
+        for name in ("_steady_frame", "_steady_sweep", "_steady_crossing", "_steady_sweep_start"):
             method = getattr(pipeline, name)
 
             def counted(*args, method=method):
@@ -143,7 +143,7 @@ def _run(pieces, config, constellation, *, steady: bool, connect: bool):
                 return done
             setattr(pipeline, name, counted)
     else:   # the general path only
-        pipeline._steady_sweep = pipeline._steady_crossing = lambda message, out: False
+        pipeline._steady_frame = pipeline._steady_sweep = pipeline._steady_crossing = lambda message, out: False
         pipeline._steady_sweep_start = lambda message: False
     record = []
     if connect:     # GetInfo and SetStream stay pending: this board never answers
