@@ -718,6 +718,7 @@ class PoseTracker:
         self._crossing_out = ffi.new("double[]", lib.lib.EKF_CROSSING_OUT_SIZE)
         self._hyp_ptrs = ffi.new("double *[]", 8)
         self._z_kept = {}
+        self._prune_keep = ffi.new("int[]", lib.lib.EKF_MAX_HYPS)
         self._new_pose_block()
         self._tuning[nh.TU_MAX_NOISE_VAR] = _MAX_NOISE_VAR
 
@@ -804,7 +805,9 @@ class PoseTracker:
     def _best_index(self) -> int:
         """The hypothesis to report: the most likely one (lowest score)."""
         hyps = self._hyps
-        if len(hyps) > 1:
+        if len(hyps) == 2:      # min(range(2), key=score): the second only if strictly lower
+            self._reported = 1 if hyps[1].score < hyps[0].score else 0
+        elif len(hyps) > 2:
             scores = [h.score for h in hyps]
             self._reported = min(range(len(hyps)), key=scores.__getitem__)
         else:
@@ -818,12 +821,27 @@ class PoseTracker:
         hyps = self._hyps
         if len(hyps) < 2:
             return
-        scores = [h.score for h in hyps]    # read once (sorting by index compares the same keys)
-        best = min(scores)
         age = hyps[0].age
         # The merge test costs a 12×12 solve per pair: every fourth sweep is soon enough, but
         # always before the cap, so that a duplicate never displaces a distinct hypothesis.
         merge = age >= _MERGE_AGE and (age % 4 == 0 or len(hyps) > _MAX_HYPOTHESES)
+        nat = self._native
+        if nat is not None and len(hyps) <= len(self._prune_keep):
+            # The same choice in C on the state buffers (-1: a NaN score, which sorted() orders its own way)
+            ptrs = self._hyp_ptrs
+            if len(hyps) > len(ptrs):
+                ptrs = self._hyp_ptrs = nat.ffi.new("double *[]", 2 * len(hyps))
+            for k, h in enumerate(hyps):
+                ptrs[k] = h.ptr
+            m = nat.lib.ekf_prune(ptrs, len(hyps), self.prune_score, merge, _MERGE_D2,
+                                  _MAX_HYPOTHESES if age >= _MERGE_AGE else len(hyps), self._prune_keep)
+            if m >= 0:
+                keep = self._prune_keep
+                self._hyps = [hyps[keep[k]] for k in range(m)]
+                self._reported = 0
+                return
+        scores = [h.score for h in hyps]    # read once (sorting by index compares the same keys)
+        best = min(scores)
         kept: list[Hypothesis] = []
         prune_score = self.prune_score
         for i in sorted(range(len(hyps)), key=scores.__getitem__):

@@ -34,6 +34,8 @@ int ekf_tracker_crossing(double *const *hyps, int nh, const double *points, cons
                          double *tuning, double *out, double *pose);
 int ekf_pose_out(const double *s, double *out);
 int ekf_close(const double *a, const double *b, double limit);
+#define EKF_MAX_HYPS ...
+int ekf_prune(double *const *hyps, int nh, double prune_score, int merge, double limit, int cap, int *keep);
 int ekf_predict(double *s, double t, double q_acc, double q_ang);
 int ekf_sweep_times(const double *z, const double *times, int n, double t0, double *tl, double *t_ref);
 int ekf_update_sweep(double *s, const double *points, const double *model, int axis, const double *z,

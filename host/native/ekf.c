@@ -834,6 +834,41 @@ int ekf_close(const double *a, const double *b, double limit)
     return q < limit;
 }
 
+/* PoseTracker._prune's choice where no score is NaN: the hypotheses in order of score (stable, as sorted()),
+ * less those whose score is prune_score or more above the best's and, with merge, those ekf_close (at
+ * limit) to one kept before them; then the first cap of them. Their indices into keep; returns how many,
+ * or -1 (a NaN score, or more than EKF_MAX_HYPS hypotheses): then the Python decides. */
+int ekf_prune(double *const *hyps, int nh, double prune_score, int merge, double limit, int cap, int *keep)
+{
+    int order[EKF_MAX_HYPS];
+    if (nh < 0 || nh > EKF_MAX_HYPS)
+        return -1;
+    for (int i = 0; i < nh; i++) {
+        double s = hyps[i][EKF_SCORE];
+        if (isnan(s))
+            return -1;
+        int j = i;                      /* insertion after every equal score: stable */
+        while (j > 0 && hyps[order[j - 1]][EKF_SCORE] > s) {
+            order[j] = order[j - 1];
+            j--;
+        }
+        order[j] = i;
+    }
+    double best = nh ? hyps[order[0]][EKF_SCORE] : 0.0;
+    int m = 0;
+    for (int r = 0; r < nh; r++) {
+        int i = order[r];
+        if (hyps[i][EKF_SCORE] - best >= prune_score)
+            continue;
+        int merged = 0;
+        for (int k = 0; merge && k < m && !merged; k++)
+            merged = ekf_close(hyps[i], hyps[keep[k]], limit);
+        if (!merged)
+            keep[m++] = i;
+    }
+    return m < cap ? m : cap;
+}
+
 int ekf_tracker_crossing(double *const *hyps, int nh, const double *points, const double *model, int axis,
                          double angle, int sensor, double t, double q_predict, double new_sweep_pbb,
                          double *tuning, double *out, double *pose)

@@ -94,6 +94,7 @@
 #define EKF_CROSSING_OUT_SIZE 11
 
 #define EKF_MAX_SENSORS 64
+#define EKF_MAX_HYPS 16        /* ekf_prune's limit (the tracker keeps 2 after start-up, P3P starts up to 4) */
 
 /* return codes */
 #define EKF_OK 0
@@ -116,6 +117,7 @@ int ekf_tracker_update_keep(double *const *hyps, int nh, const double *points, c
                             double *pose, double *z_keep);
 int ekf_pose_out(const double *s, double *out);
 int ekf_close(const double *a, const double *b, double limit);
+int ekf_prune(double *const *hyps, int nh, double prune_score, int merge, double limit, int cap, int *keep);
 int ekf_predict(double *s, double t, double q_acc, double q_ang);
 int ekf_sweep_times(const double *z, const double *times, int n, double t0, double *tl, double *t_ref);
 int ekf_update_sweep(double *s, const double *points, const double *model, int axis, const double *z,
