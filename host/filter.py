@@ -61,7 +61,8 @@ _MERGE_AGE = 30              # sweeps (1 s) before hypotheses may merge: until t
 _OTHERS_DECIDE_S = 1.0       # another station's angles used this recently decide the branch: no twins
 _EYE13 = np.eye(13)
 _POSE_BLOCK = 64             # pose buffers allocated at a time (_pose_buffer)
-_SWEEP_OUT_SIZE = nh.SW_POSE_OF + 1
+_SWEEP_OUT_SIZE = nh.SW_POSE_OF + 1     # the outputs read in one call (ekf.h's EKF_SWEEP_OUT_SIZE)
+_CROSSING_OUT_SIZE = nh.CR_POSE_OF + 1  # ... (EKF_CROSSING_OUT_SIZE)
 _new = object.__new__
 # the fields of a PoseEstimate in the C's pose buffer (host/native/ekf.h's EKF_PO_*)
 _PO_POS, _PO_R, _PO_Q = slice(nh.PO_POS, nh.PO_R), slice(nh.PO_R, nh.PO_Q), slice(nh.PO_Q, nh.PO_VEL)
@@ -432,6 +433,13 @@ class PoseTracker:
         if self._native is not None:
             accepted, gated, rms, t_state, pose, pose_of = self._crossing_native(station, axis, sensor, angle, t,
                                                                                  escape, new_sweep)
+            if accepted and pose is not None and len(hyps) == 1 and (axis != 1 or n != 3):
+                # what follows in the common case: the angle used, one hypothesis, no twins to look for
+                self.last_used[station] = t
+                self._rejected = 0
+                self._gated_crossings = 0
+                self._reported = 0
+                return self._pose_estimate(pose, max(t, t_state), rms, _GATED if gated else 0)
             results, best = [(accepted, gated, rms)], 0
         else:
             self._last_dt = max(t - self._hyps[0].t, 0.0)
@@ -484,25 +492,31 @@ class PoseTracker:
                 self._adapt(sum(self._sweep_nis) / len(self._sweep_nis), None, None, None)
             self._sweep_nis, self._sweep_key = [], (station, axis)
             pbb = self.common_share * self.noise_var
-        ffi, lib = self._native.ffi, self._native.lib
+        nat = self._native
         hyps, ptrs, tu, out = self._hyps, self._hyp_ptrs, self._tune(), self._crossing_out
-        if len(hyps) > len(ptrs):
-            ptrs = self._hyp_ptrs = ffi.new("double *[]", 2 * len(hyps))
-        for k, h in enumerate(hyps):
-            ptrs[k] = h.ptr
+        count = len(hyps)
+        if count == 1:
+            ptrs[0] = hyps[0].ptr
+        else:
+            if count > len(ptrs):
+                ptrs = self._hyp_ptrs = nat.ffi.new("double *[]", 2 * count)
+            for k, h in enumerate(hyps):
+                ptrs[k] = h.ptr
         tu[nh.TU_ESCAPE] = escape
         pose, pose_p = self._pose_buffer()
-        code = lib.ekf_tracker_crossing(ptrs, len(hyps), self._points_p, self._model_p[station, axis], axis, angle,
-                                        sensor, t, q_predict, pbb, tu, out, pose_p)
-        self.q_scale, self.noise_var, self._last_dt = out[nh.CR_Q_SCALE], out[nh.CR_NOISE_VAR], out[nh.CR_LAST_DT]
+        code = nat.lib.ekf_tracker_crossing(ptrs, count, self._points_p, self._model_p[station, axis], axis, angle,
+                                            sensor, t, q_predict, pbb, tu, out, pose_p)
+        # the outputs, read in one call
+        (t_state, best, accepted, gated, rms, d2, self.q_scale, self.noise_var, self._last_dt, pose_ok,
+         pose_of) = nat.ffi.unpack(out, _CROSSING_OUT_SIZE)
         if code:
             nh.raise_for(code)
-        self._reported = int(out[nh.CR_BEST])      # as _best_index
-        accepted = bool(out[nh.CR_ACCEPTED])
+        self._reported = int(best)      # as _best_index
+        accepted = bool(accepted)
         if accepted:
-            self._sweep_nis.append(out[nh.CR_D2])
-        return (accepted, bool(out[nh.CR_GATED]), out[nh.CR_RMS] if accepted else math.nan, out[nh.CR_T_STATE],
-                pose if out[nh.CR_POSE_OK] else None, hyps[int(out[nh.CR_POSE_OF])])
+            self._sweep_nis.append(d2)
+        return (accepted, bool(gated), rms if accepted else math.nan, t_state, pose if pose_ok else None,
+                hyps[int(pose_of)])
 
     # -- internals ---------------------------------------------------------------------------
 

@@ -64,6 +64,7 @@ FOREIGN_SHARE = 0.25
 FOREIGN_CHECK_PULSES = 400
 _new = object.__new__
 _SWEEP_HEAD = SWEEP_HEAD.unpack_from
+_TWO_PI = 2.0 * math.pi     # the same double as 2.0 * math.pi written out (the angle scale's first product)
 _PULSE_FLAGS_AT = SWEEP_HEAD_SIZE + PULSE_SIZE - 1     # a pulse's flags byte: the last of its 9
 
 
@@ -554,7 +555,7 @@ class HostPipeline:
         if info is None or type(tracker) is not PoseTracker or last_sync is None or last_seq is None:
             return False
         buffers = tracker.sweep_buffers()
-        if buffers is None:
+        if buffers is None or self.config.timing != "centre":   # (the C computes centre timing's numbers)
             return False
         axis, station, n, _, index, sync, period_ticks = _SWEEP_HEAD(payload)
         constellation = dev.constellation
@@ -568,7 +569,7 @@ class HostPipeline:
         # The angles and times _steady_sweep computes (centre timing), _count_multiple's counts and the SEEN
         # sensors, into the tracker's scratch buffers (no state of either changes here).
         counts, mask = self._sweep_counts, self._sweep_mask
-        if self._native.lib.sweep_centre_angles(payload, n, sync, 2.0 * math.pi / period_ticks, tick_hz, *buffers,
+        if self._native.lib.sweep_centre_angles(payload, n, sync, _TWO_PI / period_ticks, tick_hz, *buffers,
                                                 counts, mask):
             return False
         # What _message, _sweep, _window_opens and _use_sweep do with it, in their order.
@@ -654,15 +655,22 @@ class HostPipeline:
         n = constellation.size
         if start is None or start.axis != axis or sensor >= n or len(info.channels) != n:
             return False
-        ticks = crossing_ticks(crossing, timing=self.config.timing)
+        flags = crossing.flags
+        if not flags & _SEEN:       # crossing_ticks, inline: None (not usable) declines
+            return False
+        if self.config.timing == "rising":
+            ticks = float(crossing.rise)
+        elif flags & _NO_FALL or crossing.width >= CROSSING_WIDTH_MAX:
+            return False
+        else:
+            ticks = crossing.rise + 0.5 * crossing.width
         tick_hz = info.timer_clock_hz / (info.prescaler + 1)    # DeviceInfo.tick_hz
-        if ticks is None or not tick_hz > 0:
+        if not tick_hz > 0:
             return False
         # What _message and _crossing do with it, in their order.
         dev.last_seq = seq
         stats = self.stats
         stats.crossings += 1
-        flags = crossing.flags
         counts = dev.slots.get(0)
         if counts is None or counts[0] + 1 >= FOREIGN_CHECK_PULSES:
             self._count_multiple(dev, 0, (flags,))
@@ -671,7 +679,7 @@ class HostPipeline:
             if flags & _MULTIPLE:
                 counts[1] += 1
         try:
-            estimate = tracker.update_crossing_unchecked(0, axis, sensor, 2.0 * math.pi * ticks / start.period_ticks,
+            estimate = tracker.update_crossing_unchecked(0, axis, sensor, _TWO_PI * ticks / start.period_ticks,
                                                          (start.sync_tick + ticks) / tick_hz)
         except (ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
             self._solver_error(dev, f"a crossing of sweep {start.sweep_index}", exc)

@@ -454,7 +454,18 @@ class SweepStart(_Message):
         axis, station, index, sync, period = _SWEEP_START.unpack(payload)
         if axis > Axis.ELEVATION:
             raise PayloadValueError(f"SweepStart axis is {axis}, allowed 0 (azimuth) or 1 (elevation)")
-        return cls(axis, station, index, sync, period, seq=seq, device=device)
+        if cls is not SweepStart:
+            return cls(axis, station, index, sync, period, seq=seq, device=device)
+        s_axis, s_station, s_index, s_sync, s_period, s_seq, s_device = _SWEEP_START_SETTERS
+        start = _new(SweepStart)     # per pulse: one per sweep window, built slot by slot (see _slot_setters)
+        s_axis(start, axis)
+        s_station(start, station)
+        s_index(start, index)
+        s_sync(start, sync)
+        s_period(start, period)
+        s_seq(start, seq)
+        s_device(start, device)
+        return start
 
 
 CROSSING_WIDTH_MAX = 0xFFFF  # Crossing.width saturates here
@@ -491,7 +502,27 @@ class Crossing(_Message):
         if where > 0x07:
             raise PayloadValueError(f"Crossing axis/station byte is 0x{where:02X}, allowed bit 0 (axis) and "
                                     f"bits 1-2 (station 0-3), bits 3-7 zero")
-        return cls(sensor, where & 1, where >> 1, flags, index, rise, width, seq=seq, device=device)
+        if cls is not Crossing:
+            return cls(sensor, where & 1, where >> 1, flags, index, rise, width, seq=seq, device=device)
+        # per pulse: one per sensor and sweep, built slot by slot (see _slot_setters)
+        c_sensor, c_axis, c_station, c_flags, c_index, c_rise, c_width, c_seq, c_device = _CROSSING_SETTERS
+        crossing = _new(Crossing)
+        c_sensor(crossing, sensor)
+        c_axis(crossing, where & 1)
+        c_station(crossing, where >> 1)
+        c_flags(crossing, flags)
+        c_index(crossing, index)
+        c_rise(crossing, rise)
+        c_width(crossing, width)
+        c_seq(crossing, seq)
+        c_device(crossing, device)
+        return crossing
+
+
+_SWEEP_START_SETTERS = _slot_setters(SweepStart, ("axis", "base_station", "sweep_index", "sync_tick", "period_ticks",
+                                                  "seq", "device"))
+_CROSSING_SETTERS = _slot_setters(Crossing, ("sensor", "axis", "base_station", "flags", "sweep_index", "rise", "width",
+                                             "seq", "device"))
 
 
 MESSAGE_CLASSES = {cls.TYPE: cls for cls in
