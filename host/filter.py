@@ -839,21 +839,14 @@ class PoseTracker:
         # The merge test costs a 12×12 solve per pair: every fourth sweep is soon enough, but
         # always before the cap, so that a duplicate never displaces a distinct hypothesis.
         merge = age >= _MERGE_AGE and (age % 4 == 0 or len(hyps) > _MAX_HYPOTHESES)
-        nat = self._native
-        if nat is not None and len(hyps) <= len(self._prune_keep):
-            # The same choice in C on the state buffers (-1: a NaN score, which sorted() orders its own way)
-            ptrs = self._hyp_ptrs
-            if len(hyps) > len(ptrs):
-                ptrs = self._hyp_ptrs = nat.ffi.new("double *[]", 2 * len(hyps))
-            for k, h in enumerate(hyps):
-                ptrs[k] = h.ptr
-            m = nat.lib.ekf_prune(ptrs, len(hyps), self.prune_score, merge, _MERGE_D2,
-                                  _MAX_HYPOTHESES if age >= _MERGE_AGE else len(hyps), self._prune_keep)
-            if m >= 0:
-                keep = self._prune_keep
-                self._hyps = [hyps[keep[k]] for k in range(m)]
-                self._reported = 0
-                return
+        cap = _MAX_HYPOTHESES if age >= _MERGE_AGE else len(hyps)  # the cost is per hypothesis: keep the most likely
+        kept = self._prune_native(hyps, merge, cap) if self._native is not None else None
+        self._hyps = kept if kept is not None else self._prune_python(hyps, merge, cap)
+        self._reported = 0
+
+    def _prune_python(self, hyps: list, merge: bool, cap: int) -> list:
+        """_prune's choice: by score (stable), less the hypotheses prune_score or more above the best and,
+        with ``merge``, those _close to one kept before them; the first ``cap`` of the rest."""
         scores = [h.score for h in hyps]    # read once (sorting by index compares the same keys)
         best = min(scores)
         kept: list[Hypothesis] = []
@@ -863,10 +856,22 @@ class PoseTracker:
             if scores[i] - best >= prune_score or (merge and any(_close(h, k) for k in kept)):
                 continue
             kept.append(h)
-        if age >= _MERGE_AGE:
-            del kept[_MAX_HYPOTHESES:]     # the cost is per hypothesis: keep the most likely
-        self._hyps = kept
-        self._reported = 0
+        del kept[cap:]
+        return kept
+
+    def _prune_native(self, hyps: list, merge: bool, cap: int) -> list | None:
+        """_prune_python's choice made by the C on the state buffers (ekf_prune); None where the C leaves it
+        to the Python: a NaN score (sorted() orders those its own way) or more hypotheses than it takes."""
+        nat, keep = self._native, self._prune_keep
+        if len(hyps) > len(keep):
+            return None
+        ptrs = self._hyp_ptrs
+        if len(hyps) > len(ptrs):
+            ptrs = self._hyp_ptrs = nat.ffi.new("double *[]", 2 * len(hyps))
+        for k, h in enumerate(hyps):
+            ptrs[k] = h.ptr
+        m = nat.lib.ekf_prune(ptrs, len(hyps), self.prune_score, merge, _MERGE_D2, cap, keep)
+        return None if m < 0 else [hyps[keep[k]] for k in range(m)]
 
     def _estimate(self, t, rms, flags, pose=None, pose_of=None) -> PoseEstimate:
         """The estimate of the best hypothesis. ``pose``: the C's pose buffer, already filled from hypothesis

@@ -46,6 +46,7 @@ int ekf_tracker_update_keep(double *const *hyps, int nh, const double *points, c
                             const double *z, const double *times, int n, double t0, double *tuning, double *out,
                             double *pose, double *z_keep);
 #define SWEEP_MAX_PULSES ...
+#define SWEEP_TOO_MANY ...
 int sweep_centre_angles(const char *payload, int n, uint64_t sync, double scale, double tick_hz, double *z,
                         double *times, int *counts, uint64_t *seen_mask);
 """)
