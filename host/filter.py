@@ -28,7 +28,10 @@ hypothesis — and the policy here stays in Python for both. The numpy path (hos
 _update_one, _update_crossing_one here) is the reference: the same flags and hypotheses, poses to
 rounding (tests/host/test_native_ekf.py). ``update_unchecked`` and ``update_crossing_unchecked`` are
 ``update`` and ``update_crossing`` without the input checks, for the host pipeline, whose inputs are
-checked already (the same results and state).
+checked already (the same results and state); ``update_buffered`` is ``update_unchecked`` of a sweep
+the caller wrote into the tracker's C buffers (``sweep_buffers``). Compiled, the estimates' arrays are
+views of rows of 64-pose blocks, each row written once, and the pruning's choice is made by the C
+(ekf_prune) on the same tests, except where a score is NaN.
 """
 from __future__ import annotations
 
@@ -739,9 +742,10 @@ class PoseTracker:
     def _tune(self):
         """The tracker's settings into the C's tuning block, as they are now (each call reads them)."""
         tu = self._tuning
-        tu[nh.TU_NOISE_VAR], tu[nh.TU_Q_SCALE], tu[nh.TU_GATE2] = self.noise_var, self.q_scale, self.gate2
-        tu[nh.TU_Q_ACC], tu[nh.TU_Q_ANG], tu[nh.TU_COMMON] = self.q_acc, self.q_ang, self.common_share
-        tu[nh.TU_ADAPTIVE] = bool(self.adaptive_noise)
+        # slices where the slots are adjacent (ekf.h: NOISE_VAR, GATE2, Q_SCALE, ADAPTIVE; Q_ACC, Q_ANG): fewer calls
+        tu[nh.TU_NOISE_VAR:nh.TU_ADAPTIVE + 1] = [self.noise_var, self.gate2, self.q_scale, bool(self.adaptive_noise)]
+        tu[nh.TU_Q_ACC:nh.TU_Q_ANG + 1] = [self.q_acc, self.q_ang]
+        tu[nh.TU_COMMON] = self.common_share
         return tu
 
     def _hypothesis(self, R, p, P, t):

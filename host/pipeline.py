@@ -25,7 +25,11 @@ Speed: each Sweep, SweepStart and Crossing first tries a steady path (``_steady_
 device known with its DeviceInfo, the track running, no sequence gap) done in one method, with the
 same effects in the same order as the general path (``_message`` and what it calls). Anything else
 makes it decline before it changes anything, and the general path takes the message. The two give
-the same outputs bit for bit (tests/host/test_pipeline_fastpath.py).
+the same outputs bit for bit (tests/host/test_pipeline_fastpath.py). With the compiled tracker and
+centre timing a Sweep frame reaches it still in bytes (the decoder's ``raw_sweeps``): ``_steady_frame``
+has host/native/sweep.c read its pulses into the tracker's buffers and PoseTracker.update_buffered
+take them, with no SensorPulse, Sweep, list or array made per sweep; where it declines, the frame is
+decoded and goes the way above (tests/host/test_pipeline_fastpath_native.py).
 """
 from __future__ import annotations
 
@@ -1038,14 +1042,16 @@ class HostPipeline:
         self._use_sweep(dev, sweep, arrival_s, out)
 
     def _update_rate(self, out: list[PoseOutput]) -> None:
-        recent = self._recent_poses
+        recent, now = self._recent_poses, self._now
         if out:
             recent.extend([o.arrival_s for o in out])
-        while recent and recent[0] < self._now - POSE_RATE_WINDOW_S:
+        oldest = now - POSE_RATE_WINDOW_S
+        while recent and recent[0] < oldest:
             recent.popleft()
-        if self.stats.poses:
-            span = min(POSE_RATE_WINDOW_S, self._now - self._first_arrival_s)
-            self.stats.pose_rate_hz = len(recent) / span if span > 0 else 0.0
+        stats = self.stats
+        if stats.poses:
+            span = min(POSE_RATE_WINDOW_S, now - self._first_arrival_s)
+            stats.pose_rate_hz = len(recent) / span if span > 0 else 0.0
 
 
 class RevolutionSolver:
