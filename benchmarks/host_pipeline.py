@@ -6,7 +6,8 @@ A 4-sensor board streams a static pose (quad constellation at 1.7 m); the bytes 
 pieces, as a USB-serial bridge delivers them. Each stage is timed on the same bytes: decoding only,
 the whole pipeline with the tracking filter, the same per pulse (SweepStart and Crossing frames, one
 filter update per crossing), and with filter = false (one solve per revolution), plus writing the
-recording and JSON lines. Each pipeline stage runs twice per round, interleaved: with the compiled
+recording and JSON lines; and the filter on the paper's 3-sensor plate at the same pose (still: two
+P3P hypotheses live, pruned each sweep, the case of `dualsweep run`'s paper preset). Each pipeline stage runs twice per round, interleaved: with the compiled
 tracker (host/native) and with DUALSWEEP_PURE_PYTHON=1, the numpy reference; the last column is the
 speed-up. Figures are medians of --runs rounds; "× decode" is against the decoder alone. Live rates
 needed: 30 sweeps/s per object at 15 Hz.
@@ -37,12 +38,13 @@ PERIOD = 4_800_000
 PIECE = 64
 
 
-def _stream(revolutions: int) -> bytes:
-    quad = protocol.Constellation.load("quad")
+def _stream(revolutions: int, constellation: str = "quad") -> bytes:
+    plate = protocol.Constellation.load(constellation)
     c, s = math.cos(1.2), math.sin(1.2)
     rotation = np.array([[1, 0, 0], [0, c, -s], [0, s, c]])
-    points = quad.positions @ rotation.T + np.array([0.3, 1.7, -0.2])
-    frames = [protocol.encode(protocol.DeviceInfo((1, 0, 0), 72_000_000, 0, 15000, 115200, (0, 1, 2, 3)))]
+    points = plate.positions @ rotation.T + np.array([0.3, 1.7, -0.2])
+    frames = [protocol.encode(protocol.DeviceInfo((1, 0, 0), 72_000_000, 0, 15000, 115200,
+                                                  tuple(range(plate.size))))]
     seq = 1
     for rev in range(1, revolutions + 1):
         for axis in (0, 1):
@@ -112,17 +114,19 @@ def rows(runs: int = 5, revolutions: int = 500) -> list[dict]:
     pipeline stages, sweeps/s of the pure-Python tracker timed in the same rounds."""
     pieces = _pieces(_stream(revolutions))
     pulse_pieces = _pieces(_per_pulse_stream(revolutions))
+    triangle_pieces = _pieces(_stream(revolutions, "paper-triangle"))
     sweeps = 2 * revolutions
     quad = protocol.Constellation.load("quad")
+    triangle = protocol.Constellation.load("paper-triangle")
 
     def decode():
         decoder = protocol.Decoder()
         for p in pieces:
             decoder.feed(p)
 
-    def pipeline(config, data=pieces):
+    def pipeline(config, data=pieces, constellation=quad):
         def run():
-            pl = HostPipeline(quad, config)
+            pl = HostPipeline(constellation, config)
             for i, p in enumerate(data):
                 pl.feed(p, i * 1e-4)
         return run
@@ -142,6 +146,7 @@ def rows(runs: int = 5, revolutions: int = 500) -> list[dict]:
                 pass
 
     stages = [("pipeline, filter", pipeline(HostConfig())),
+              ("pipeline, filter, 3 sensors", pipeline(HostConfig(), triangle_pieces, triangle)),
               ("pipeline, filter, per pulse", pipeline(HostConfig(stream="per_pulse"), pulse_pieces)),
               ("pipeline, filter = false", pipeline(HostConfig(filter=False))),
               ("pipeline + record + JSONL", record_and_write)]
