@@ -7,9 +7,9 @@ pieces, as a USB-serial bridge delivers them. Each stage is timed on the same by
 the whole pipeline with the tracking filter, the same per pulse (SweepStart and Crossing frames, one
 filter update per crossing), and with filter = false (one solve per revolution), plus writing the
 recording and JSON lines; and the filter on the paper's 3-sensor plate at the same pose (still: two
-P3P hypotheses live, pruned each sweep, the case of `dualsweep run`'s paper preset). Each pipeline stage runs twice per round, interleaved: with the compiled
-tracker (host/native) and with DUALSWEEP_PURE_PYTHON=1, the numpy reference; the last column is the
-speed-up. Figures are medians of --runs rounds; "× decode" is against the decoder alone. Live rates
+P3P hypotheses live, pruned each sweep, the case of `dualsweep run`'s paper preset). Each pipeline
+stage runs twice per round, interleaved: with the compiled tracker (host/native) and with
+DUALSWEEP_PURE_PYTHON=1, the numpy reference; the last column is the speed-up. Figures are medians of --runs rounds; "× decode" is against the decoder alone. Live rates
 needed: 30 sweeps/s per object at 15 Hz.
 """
 from __future__ import annotations
