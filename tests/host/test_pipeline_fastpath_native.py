@@ -6,7 +6,8 @@
 - ekf_prune against PoseTracker._prune_python on hypothesis sets with ties, merges and NaN scores;
 - the pose buffers handed out in blocks: no estimate's arrays change after it is returned;
 - the byte-level steady path (_steady_frame) takes the steady sweeps, with the general path's outputs
-  (tests/host/test_pipeline_fastpath.py compares every output; here: that this path is the one taken).
+  (tests/host/test_pipeline_fastpath.py compares every output with the general path's; here: that this
+  path is the one the steady sweeps take).
 """
 from __future__ import annotations
 
@@ -25,11 +26,36 @@ from host.native import hypothesis as nh
 from host.pipeline import HostPipeline
 from protocol import PulseFlags, SensorPulse, Sweep
 from protocol.framing import Decoder
-from tests.host.test_pipeline_fastpath import _pieces, _stream
 
 pytestmark = pytest.mark.skipif(native._ekf is None, reason="host.native._ekf is not built (no C compiler)")
 TICK_HZ = 72_000_000
+PERIOD = 4_800_000
 SEEN, MULTIPLE, NO_FALL = int(PulseFlags.SEEN), int(PulseFlags.MULTIPLE), int(PulseFlags.NO_FALL)
+
+
+def _moving_stream(constellation: protocol.Constellation, revolutions: int, seed: int) -> list[bytes]:
+    """64-byte pieces of a board's Sweep frames of a plate turning slowly 1.7 m in front of the station
+    (its sensors facing it), timing noise of a few hundred ticks, a sensor unseen now and then."""
+    rng = random.Random(seed)
+    frames = [protocol.encode(protocol.DeviceInfo((1, 2, 0), TICK_HZ, 0, 15000, 115200,
+                                                  tuple(range(constellation.size))))]
+    for rev in range(1, revolutions + 1):
+        for axis in (0, 1):
+            sync = (2 * rev + axis) * PERIOD // 2
+            a = 1.2 + 0.1 * math.sin(sync / TICK_HZ)
+            c, s = math.cos(a), math.sin(a)
+            points = constellation.positions @ np.array([[1, 0, 0], [0, c, -s], [0, s, c]]).T + [0.3, 1.7, -0.2]
+            x, y, z = points.T
+            angles = np.arctan2(y, x) if axis == 0 else np.arctan2(y, z)
+            pulses = []
+            for angle in angles:
+                centre = round(angle / (2 * math.pi) * PERIOD) + rng.randint(-300, 300)
+                seen = rng.random() > 0.02
+                pulses.append(SensorPulse(centre - 200, centre + 200, SEEN) if seen else SensorPulse(0, 0, 0))
+            frames.append(protocol.encode(Sweep(axis, 2 * rev + axis, sync, PERIOD, tuple(pulses),
+                                                seq=(2 * rev + axis - 1) & 0xFFFF)))
+    data = b"".join(frames)
+    return [data[i:i + 64] for i in range(0, len(data), 64)]
 
 
 def _centre_angles(sweep: Sweep, tick_hz: float):
@@ -188,7 +214,7 @@ def test_returned_estimates_never_change(constellation):
     c = protocol.Constellation.load(constellation)
     pipeline = HostPipeline(c, HostConfig())
     kept = []
-    for i, piece in enumerate(_pieces(_stream(c, 300, False, seed=2))):
+    for i, piece in enumerate(_moving_stream(c, 300, seed=2)):
         for pose in pipeline.feed(piece, 0.5 + i * 1e-4):
             e = pose.estimate
             kept.append((e, [a.copy() for a in (e.position, e.rotation, e.quaternion, e.velocity,
@@ -218,7 +244,7 @@ def test_steady_sweeps_go_the_byte_level_path(constellation):
         taken[1] += done
         return done
     pipeline._steady_frame, pipeline._steady_sweep = counted_frame, counted_sweep
-    for i, piece in enumerate(_pieces(_stream(c, 140, False, seed=4))):
+    for i, piece in enumerate(_moving_stream(c, 300, seed=4)):
         pipeline.feed(piece, 0.5 + i * 1e-4)
     assert taken[0] > 0.8 * pipeline.stats.sweeps
     assert taken[1] < 0.05 * pipeline.stats.sweeps   # decoded: where the tracker cannot take bytes (start-ups)
