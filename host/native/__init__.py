@@ -1,8 +1,10 @@
-"""The host's compiled parts: the tracker's EKF algebra in C (host/native/ekf.c through cffi).
+"""The host's compiled parts, through cffi: the tracker's EKF algebra (host/native/ekf.c) and a Sweep
+frame's pulses to angles and times for the pipeline's steady path (host/native/sweep.c).
 
 Optional: ``library()`` is None when the extension was not built (no compiler at install) or the
-environment sets DUALSWEEP_PURE_PYTHON=1; host/ekf.py and host/filter.py's numpy code then run,
-and they are the reference the C is tested against (tests/host/test_native_ekf*.py).
+environment sets DUALSWEEP_PURE_PYTHON=1; host/ekf.py and host/filter.py's numpy code and the
+pipeline's decoded-Sweep path then run, and they are the reference the C is tested against
+(tests/host/test_native_ekf*.py, tests/host/test_pipeline_fastpath_native.py).
 """
 from __future__ import annotations
 
