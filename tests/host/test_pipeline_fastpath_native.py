@@ -28,6 +28,12 @@ from protocol import PulseFlags, SensorPulse, Sweep
 from protocol.framing import Decoder
 
 pytestmark = pytest.mark.skipif(native._ekf is None, reason="host.native._ekf is not built (no C compiler)")
+
+
+@pytest.fixture(autouse=True)
+def _compiled(monkeypatch):
+    """These tests are of the compiled parts: they run them also where the environment asks for pure Python."""
+    monkeypatch.delenv(native.PURE_PYTHON_VARIABLE, raising=False)
 TICK_HZ = 72_000_000
 PERIOD = 4_800_000
 SEEN, MULTIPLE, NO_FALL = int(PulseFlags.SEEN), int(PulseFlags.MULTIPLE), int(PulseFlags.NO_FALL)
