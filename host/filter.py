@@ -304,15 +304,8 @@ class PoseTracker:
         ``sweep_buffers()`` (which must not have been None): the same result and state, with no list or
         array made per sweep. The host pipeline's steady path fills them from a Sweep frame's bytes."""
         nat = self._native
-        hyps, ptrs, tu, out = self._hyps, self._hyp_ptrs, self._tune(), self._sweep_out
-        count = len(hyps)
-        if count == 1:
-            ptrs[0] = hyps[0].ptr
-        else:
-            if count > len(ptrs):
-                ptrs = self._hyp_ptrs = nat.ffi.new("double *[]", 2 * count)
-            for k, h in enumerate(hyps):
-                ptrs[k] = h.ptr
+        hyps, tu, out = self._hyps, self._tune(), self._sweep_out
+        ptrs, count = self._pointers(hyps), len(hyps)
         key = station, axis
         kept = self._z_kept.get(key)
         if kept is None:    # this axis' latest angles, which the C copies out of the scratch buffer
@@ -346,11 +339,8 @@ class PoseTracker:
         """update with a track and fixed noise, in one call to the C: the sweep's times, the prediction,
         _update_one of every hypothesis and the pose of the best."""
         ffi, lib = self._native.ffi, self._native.lib
-        hyps, ptrs, tu, out = self._hyps, self._hyp_ptrs, self._tune(), self._sweep_out
-        if len(hyps) > len(ptrs):
-            ptrs = self._hyp_ptrs = ffi.new("double *[]", 2 * len(hyps))
-        for k, h in enumerate(hyps):
-            ptrs[k] = h.ptr
+        hyps, tu, out = self._hyps, self._tune(), self._sweep_out
+        ptrs = self._pointers(hyps)
         pose, pose_p = self._pose_buffer()
         if z_c is None:     # update's arrays; else (update_unchecked) z_c and times are the C buffers
             z_c = ffi.from_buffer("double[]", np.ascontiguousarray(z))
@@ -496,15 +486,8 @@ class PoseTracker:
             self._sweep_nis, self._sweep_key = [], (station, axis)
             pbb = self.common_share * self.noise_var
         nat = self._native
-        hyps, ptrs, tu, out = self._hyps, self._hyp_ptrs, self._tune(), self._crossing_out
-        count = len(hyps)
-        if count == 1:
-            ptrs[0] = hyps[0].ptr
-        else:
-            if count > len(ptrs):
-                ptrs = self._hyp_ptrs = nat.ffi.new("double *[]", 2 * count)
-            for k, h in enumerate(hyps):
-                ptrs[k] = h.ptr
+        hyps, tu, out = self._hyps, self._tune(), self._crossing_out
+        ptrs, count = self._pointers(hyps), len(hyps)
         tu[nh.TU_ESCAPE] = escape
         pose, pose_p = self._pose_buffer()
         code = nat.lib.ekf_tracker_crossing(ptrs, count, self._points_p, self._model_p[station, axis], axis, angle,
@@ -757,11 +740,8 @@ class PoseTracker:
     def _sweep_native(self, station, axis, zp, n, seen, t_ref):
         """update's prediction and _update_one of every hypothesis in one call: (t_state, the best
         hypothesis' index, its (accepted, gated, rms), its mean NIS)."""
-        hyps, ptrs, tu, out = self._hyps, self._hyp_ptrs, self._tune(), self._sweep_out
-        if len(hyps) > len(ptrs):
-            ptrs = self._hyp_ptrs = self._native.ffi.new("double *[]", 2 * len(hyps))
-        for k, h in enumerate(hyps):
-            ptrs[k] = h.ptr
+        hyps, tu, out = self._hyps, self._tune(), self._sweep_out
+        ptrs = self._pointers(hyps)
         code = self._native.lib.ekf_tracker_sweep(ptrs, len(hyps), self._points_p, self._model_p[station, axis],
                                                   axis, zp, self._tl, n, seen, t_ref, tu, out)
         self.q_scale, self.noise_var, self._last_dt = out[nh.SW_Q_SCALE], out[nh.SW_NOISE_VAR], out[nh.SW_LAST_DT]
@@ -863,17 +843,26 @@ class PoseTracker:
         del kept[cap:]
         return kept
 
+    def _pointers(self, hyps: list):
+        """The C's array of ``hyps``' state buffers (grown as needed; one hypothesis, the common case, set
+        without a loop)."""
+        ptrs = self._hyp_ptrs
+        if len(hyps) == 1:
+            ptrs[0] = hyps[0].ptr
+            return ptrs
+        if len(hyps) > len(ptrs):
+            ptrs = self._hyp_ptrs = self._native.ffi.new("double *[]", 2 * len(hyps))
+        for k, h in enumerate(hyps):
+            ptrs[k] = h.ptr
+        return ptrs
+
     def _prune_native(self, hyps: list, merge: bool, cap: int) -> list | None:
         """_prune_python's choice made by the C on the state buffers (ekf_prune); None where the C leaves it
         to the Python: a NaN score (sorted() orders those its own way) or more hypotheses than it takes."""
         nat, keep = self._native, self._prune_keep
         if len(hyps) > len(keep):
             return None
-        ptrs = self._hyp_ptrs
-        if len(hyps) > len(ptrs):
-            ptrs = self._hyp_ptrs = nat.ffi.new("double *[]", 2 * len(hyps))
-        for k, h in enumerate(hyps):
-            ptrs[k] = h.ptr
+        ptrs = self._pointers(hyps)
         m = nat.lib.ekf_prune(ptrs, len(hyps), self.prune_score, merge, _MERGE_D2, cap, keep)
         return None if m < 0 else [hyps[keep[k]] for k in range(m)]
 

@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 from emulator import Edge, World, WorldConfig
+from tests.helpers.world import advance_all, crossing_key
 
 END_PS = int(12e12)  # past the first chunks of 64 revolutions (4.3 s each at 15 Hz): later ones are made as it runs
 
@@ -40,19 +41,6 @@ def _mixed_rig(preset: str, **room) -> WorldConfig:
     return WorldConfig.from_table(table)
 
 
-def _steps(world: World, ends) -> tuple[list, list]:
-    edges, crossings = [], []
-    for until in ends:
-        edges += world.advance(until)
-        crossings += world.take_crossings()
-    return edges, crossings
-
-
-def _key(c):
-    return (c.time_ps, c.object_id, c.sensor, c.axis, c.station, c.lit, type(c.time_ps), type(c.lit),
-            np.float64(c.angle_rad).tobytes(), np.asarray(c.position, np.float64).tobytes(), np.shape(c.position))
-
-
 def _every_20_ms(end_ps=END_PS):
     return range(20_000_000_000, end_ps + 1, 20_000_000_000)
 
@@ -63,28 +51,28 @@ RIGS = [("paper", {}), ("two-stations", {}), ("two-stations", {"sharing": "free-
 @pytest.mark.parametrize("preset, room", RIGS)
 def test_each_object_alone_gives_what_it_gives_in_the_batch(preset, room):
     cfg = _mixed_rig(preset, **room)
-    edges, crossings = _steps(World(cfg, 5), _every_20_ms())
+    edges, crossings = advance_all(World(cfg, 5), _every_20_ms())
     lit = [c for c in crossings if c.lit]
     assert {e.object_id for e in edges} == {0, 1, 2, 3}
     assert 0 < len(lit) < len(crossings)  # some light is shaded: the occluders and the body take part
     for k in range(4):
         alone = dataclasses.replace(cfg, objects=(cfg.objects[k],))
-        e1, c1 = _steps(World(alone, 5, object_ids=[k]), _every_20_ms())
+        e1, c1 = advance_all(World(alone, 5, object_ids=[k]), _every_20_ms())
         assert len(e1) > 100
         assert e1 == [e for e in edges if e.object_id == k]
-        assert [_key(c) for c in c1] == [_key(c) for c in crossings if c.object_id == k]
+        assert [crossing_key(c) for c in c1] == [crossing_key(c) for c in crossings if c.object_id == k]
 
 
 @pytest.mark.parametrize("preset, room", RIGS)
 def test_edges_and_crossings_do_not_depend_on_how_the_world_is_stepped(preset, room):
     cfg = _mixed_rig(preset, **room)
-    ref_edges, ref_crossings = _steps(World(cfg, 9), _every_20_ms())
+    ref_edges, ref_crossings = advance_all(World(cfg, 9), _every_20_ms())
     assert ref_edges == sorted(ref_edges, key=lambda e: (e.time_ps, e.object_id, e.sensor))
     assert all(isinstance(e, Edge) and type(e.time_ps) is int and type(e.rising) is bool for e in ref_edges)
 
     # One huge step.
-    edges, crossings = _steps(World(cfg, 9), [END_PS])
-    assert edges == ref_edges and [_key(c) for c in crossings] == [_key(c) for c in ref_crossings]
+    edges, crossings = advance_all(World(cfg, 9), [END_PS])
+    assert edges == ref_edges and [crossing_key(c) for c in crossings] == [crossing_key(c) for c in ref_crossings]
 
     # Irregular steps: 1 ps to 2 s, some ending exactly on an edge (which then belongs to the next
     # step) or one past it, and no-op steps; edges as Edge objects or as columns, turn about.
@@ -120,18 +108,18 @@ def test_edges_and_crossings_do_not_depend_on_how_the_world_is_stepped(preset, r
         crossings += world.take_crossings()
         before = until
     assert edges == ref_edges
-    assert [_key(c) for c in crossings] == [_key(c) for c in ref_crossings]
+    assert [crossing_key(c) for c in crossings] == [crossing_key(c) for c in ref_crossings]
 
 
 def test_a_short_run_is_the_start_of_a_long_one():
     """Light is produced no earlier than needed; what a short run hands out is what a long run hands out
     up to then (the light near a chunk's start, produced just before it, is not cut short)."""
     cfg = _mixed_rig("paper")
-    long_edges, long_crossings = _steps(World(cfg, 2), _every_20_ms())
+    long_edges, long_crossings = advance_all(World(cfg, 2), _every_20_ms())
     for end in (4_290_000_000_000, 4_330_000_000_000, 8_600_000_000_000):   # around the second and third chunks' starts
-        edges, crossings = _steps(World(cfg, 2), list(_every_20_ms(end)) + [end])
+        edges, crossings = advance_all(World(cfg, 2), list(_every_20_ms(end)) + [end])
         assert edges == [e for e in long_edges if e.time_ps < end]
-        assert [_key(c) for c in crossings] == [_key(c) for c in long_crossings if c.time_ps < end]
+        assert [crossing_key(c) for c in crossings] == [crossing_key(c) for c in long_crossings if c.time_ps < end]
 
 
 def test_time_only_moves_forward():

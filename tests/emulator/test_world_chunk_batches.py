@@ -11,11 +11,11 @@ import pickle
 import tomllib
 from importlib import resources
 
-import numpy as np
 import pytest
 
 import emulator.world as world_module
 from emulator import World, WorldConfig
+from tests.helpers.world import advance_all, crossing_key
 
 CHUNK_S = 64 / 15.0                  # a chunk of 64 revolutions at 15 Hz
 END_PS = int((7 * CHUNK_S + 3) * 1e12)    # into the fourth batch: chunks 0, 1-2, 3-6, 7-14
@@ -43,26 +43,13 @@ def _world(cfg: WorldConfig, seed: int, sensor_revs: int, monkeypatch) -> World:
     return World(cfg, seed)
 
 
-def _run(world: World, ends) -> tuple[list, list]:
-    edges, crossings = [], []
-    for until in ends:
-        edges += world.advance(until)
-        crossings += world.take_crossings()
-    return edges, crossings
-
-
-def _key(c):
-    return (c.time_ps, c.object_id, c.sensor, c.axis, c.station, c.lit, type(c.time_ps), type(c.lit),
-            np.float64(c.angle_rad).tobytes(), np.asarray(c.position, np.float64).tobytes())
-
-
 @pytest.mark.parametrize("preset", ["paper", "two-stations"])
 def test_batches_of_chunks_give_the_edges_and_crossings_of_one_chunk_at_a_time(preset, monkeypatch):
     cfg = _rig(preset)
     one = _world(cfg, 3, 1, monkeypatch)
     assert one._batch_max == 1
     steps = list(range(500_000_000_000, END_PS, 500_000_000_000)) + [END_PS]
-    ref_edges, ref_crossings = _run(one, steps)
+    ref_edges, ref_crossings = advance_all(one, steps)
     assert {e.object_id for e in ref_edges} == {0, 1, 2}
     assert {c.station for c in ref_crossings} == set(range(len(cfg.base_stations)))
     assert any(not c.lit for c in ref_crossings) and ref_crossings[-1].time_ps > END_PS - 2e12
@@ -70,9 +57,9 @@ def test_batches_of_chunks_give_the_edges_and_crossings_of_one_chunk_at_a_time(p
     batched = _world(cfg, 3, 10**6, monkeypatch)
     assert batched._batch_max >= 8 and [batched._batch_size(c) for c in (0, 1, 3, 7)] == [1, 2, 4, 8]
     # stepped differently too: 20 ms steps, then one step over several batches
-    edges, crossings = _run(batched, list(range(20_000_000_000, 6 * 10**12, 20_000_000_000)) + [END_PS])
+    edges, crossings = advance_all(batched, list(range(20_000_000_000, 6 * 10**12, 20_000_000_000)) + [END_PS])
     assert edges == ref_edges
-    assert [_key(c) for c in crossings] == [_key(c) for c in ref_crossings]
+    assert [crossing_key(c) for c in crossings] == [crossing_key(c) for c in ref_crossings]
 
 
 def test_free_running_stations_make_one_chunk_at_a_time(monkeypatch):
@@ -85,7 +72,7 @@ def test_free_running_stations_make_one_chunk_at_a_time(monkeypatch):
     cfg = WorldConfig.from_table(table)
     world = _world(cfg, 4, 10**6, monkeypatch)
     assert world._batch_max == 1
-    edges, crossings = _run(world, [10**13])
+    edges, crossings = advance_all(world, [10**13])
     assert {c.station for c in crossings} == {0, 1} and len(edges) > 1000
 
 
@@ -113,7 +100,7 @@ def test_crossings_stay_frozen_dataclasses_that_travel_between_processes():
     with pytest.raises(dataclasses.FrozenInstanceError):
         c.lit = False
     back = pickle.loads(pickle.dumps(crossings))
-    assert [_key(b) for b in back] == [_key(x) for x in crossings]
+    assert [crossing_key(b) for b in back] == [crossing_key(x) for x in crossings]
     moved = dataclasses.replace(c, station=3)
     assert moved.station == 3 and moved.time_ps == c.time_ps and c.station == 0
     assert [f.name for f in dataclasses.fields(c)] == ["time_ps", "object_id", "sensor", "axis", "angle_rad",

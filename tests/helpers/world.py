@@ -94,3 +94,18 @@ def sweep_angles(edges, object_id=0, sensor=0):
 
 
 T0 = Fraction(10**12, 15)  # rotor period at 15 Hz, ps, exact
+
+
+def advance_all(world, ends) -> tuple[list, list]:
+    """Every edge and crossing of ``world`` advanced to each of ``ends`` in turn."""
+    edges, crossings = [], []
+    for until in ends:
+        edges += world.advance(until)
+        crossings += world.take_crossings()
+    return edges, crossings
+
+
+def crossing_key(c) -> tuple:
+    """A crossing's every field to the bit (angle and position as their bytes), for exact comparisons."""
+    return (c.time_ps, c.object_id, c.sensor, c.axis, c.station, c.lit, type(c.time_ps), type(c.lit),
+            np.float64(c.angle_rad).tobytes(), np.asarray(c.position, np.float64).tobytes(), np.shape(c.position))
