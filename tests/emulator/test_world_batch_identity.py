@@ -6,39 +6,14 @@ references: a world of one object (a batch of one: no neighbours to share arrays
 object of a mixed rig, and the same world stepped in a very different way (tiny, huge, irregular steps,
 steps ending exactly on an edge, edges taken as columns or as objects)."""
 import dataclasses
-import tomllib
-from importlib import resources
 
 import numpy as np
 import pytest
 
-from emulator import Edge, World, WorldConfig
-from tests.helpers.world import advance_all, crossing_key
+from emulator import Edge, World
+from tests.helpers.world import advance_all, crossing_key, mixed_rig
 
 END_PS = int(12e12)  # past the first chunks of 64 revolutions (4.3 s each at 15 Hz): later ones are made as it runs
-
-
-def _mixed_rig(preset: str, **room) -> WorldConfig:
-    """Objects of different sizes (3 and 4 sensors), one of them still, one with a body that shades its
-    own sensors, and room occluders in the light's way."""
-    table = tomllib.loads((resources.files("emulator") / "presets" / f"{preset}.toml").read_text())
-    table["room"] = {**table.get("room", {}), **room}
-    if room.get("sharing") == "free-running":
-        for k, st in enumerate(table["base_stations"]):
-            st["rotor_rate_hz"], st["first_sync_s"] = 15.0 + 0.04 * k, 0.001 + 0.013 * k
-    table["occluders"] = [{"center_m": [0.1, 0.9, 0.05], "radius_m": 0.12}]
-    table["objects"] = [
-        {"constellation": "paper-triangle", "trajectory": {"type": "lissajous", "center_m": [0.0, 1.5, 0.0],
-                                                           "amplitude_m": [0.3, 0.1, 0.1], "frequency_hz": [0.3, 0.2, 0.25]},
-         "body": [{"center_m": [0.0, 0.0, -0.02], "radius_m": 0.015}]},
-        {"constellation": "quad", "trajectory": {"type": "static", "position_m": [-0.4, 1.8, 0.2],
-                                                                              "orientation": "face-base"}},
-        {"constellation": "quad", "trajectory": {"type": "circle", "center_m": [-0.2, 1.6, 0.0], "radius_m": 0.15,
-                                                 "period_s": 3.0}},
-        {"constellation": "paper-triangle", "trajectory": {"type": "random", "center_m": [0.1, 2.0, -0.1],
-                                                           "extent_m": [0.2, 0.2, 0.1]}},
-    ]
-    return WorldConfig.from_table(table)
 
 
 def _every_20_ms(end_ps=END_PS):
@@ -50,7 +25,7 @@ RIGS = [("paper", {}), ("two-stations", {}), ("two-stations", {"sharing": "free-
 
 @pytest.mark.parametrize("preset, room", RIGS)
 def test_each_object_alone_gives_what_it_gives_in_the_batch(preset, room):
-    cfg = _mixed_rig(preset, **room)
+    cfg = mixed_rig(preset, **room)
     edges, crossings = advance_all(World(cfg, 5), _every_20_ms())
     lit = [c for c in crossings if c.lit]
     assert {e.object_id for e in edges} == {0, 1, 2, 3}
@@ -65,7 +40,7 @@ def test_each_object_alone_gives_what_it_gives_in_the_batch(preset, room):
 
 @pytest.mark.parametrize("preset, room", RIGS)
 def test_edges_and_crossings_do_not_depend_on_how_the_world_is_stepped(preset, room):
-    cfg = _mixed_rig(preset, **room)
+    cfg = mixed_rig(preset, **room)
     ref_edges, ref_crossings = advance_all(World(cfg, 9), _every_20_ms())
     assert ref_edges == sorted(ref_edges, key=lambda e: (e.time_ps, e.object_id, e.sensor))
     assert all(isinstance(e, Edge) and type(e.time_ps) is int and type(e.rising) is bool for e in ref_edges)
@@ -114,7 +89,7 @@ def test_edges_and_crossings_do_not_depend_on_how_the_world_is_stepped(preset, r
 def test_a_short_run_is_the_start_of_a_long_one():
     """Light is produced no earlier than needed; what a short run hands out is what a long run hands out
     up to then (the light near a chunk's start, produced just before it, is not cut short)."""
-    cfg = _mixed_rig("paper")
+    cfg = mixed_rig("paper")
     long_edges, long_crossings = advance_all(World(cfg, 2), _every_20_ms())
     for end in (4_290_000_000_000, 4_330_000_000_000, 8_600_000_000_000):   # around the second and third chunks' starts
         edges, crossings = advance_all(World(cfg, 2), list(_every_20_ms(end)) + [end])
@@ -123,7 +98,7 @@ def test_a_short_run_is_the_start_of_a_long_one():
 
 
 def test_time_only_moves_forward():
-    world = World(_mixed_rig("paper"), 1)
+    world = World(mixed_rig("paper"), 1)
     world.advance(10**12)
     with pytest.raises(ValueError, match="time only moves forward"):
         world.advance(10**12 - 1)
@@ -131,7 +106,7 @@ def test_time_only_moves_forward():
 
 
 def test_a_world_of_no_objects_runs_and_gives_nothing():
-    cfg = dataclasses.replace(_mixed_rig("two-stations"), objects=())
+    cfg = dataclasses.replace(mixed_rig("two-stations"), objects=())
     world = World(cfg, 1)
     assert world.advance(END_PS) == [] and world.take_crossings() == []
     assert len(world.advance_columns(2 * END_PS).time_ps) == 0

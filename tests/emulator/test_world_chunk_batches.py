@@ -15,27 +15,10 @@ import pytest
 
 import emulator.world as world_module
 from emulator import World, WorldConfig
-from tests.helpers.world import advance_all, crossing_key
+from tests.helpers.world import advance_all, crossing_key, mixed_rig
 
 CHUNK_S = 64 / 15.0                  # a chunk of 64 revolutions at 15 Hz
 END_PS = int((7 * CHUNK_S + 3) * 1e12)    # into the fourth batch: chunks 0, 1-2, 3-6, 7-14
-
-
-def _rig(preset: str) -> WorldConfig:
-    """Three objects side by side: a moving one with a body shading its own sensors, a still one, a
-    circling one; a room occluder in the light's way."""
-    table = tomllib.loads((resources.files("emulator") / "presets" / f"{preset}.toml").read_text())
-    table["occluders"] = [{"center_m": [0.1, 0.9, 0.05], "radius_m": 0.12}]
-    table["objects"] = [
-        {"constellation": "paper-triangle", "trajectory": {"type": "lissajous", "center_m": [0.0, 1.5, 0.0],
-                                                           "amplitude_m": [0.3, 0.1, 0.1], "frequency_hz": [0.3, 0.2, 0.25]},
-         "body": [{"center_m": [0.0, 0.0, -0.02], "radius_m": 0.015}]},
-        {"constellation": "quad", "trajectory": {"type": "static", "position_m": [-0.4, 1.8, 0.2],
-                                                 "orientation": "face-base"}},
-        {"constellation": "quad", "trajectory": {"type": "circle", "center_m": [-0.2, 1.6, 0.0], "radius_m": 0.15,
-                                                 "period_s": 3.0}},
-    ]
-    return WorldConfig.from_table(table)
 
 
 def _world(cfg: WorldConfig, seed: int, sensor_revs: int, monkeypatch) -> World:
@@ -45,7 +28,7 @@ def _world(cfg: WorldConfig, seed: int, sensor_revs: int, monkeypatch) -> World:
 
 @pytest.mark.parametrize("preset", ["paper", "two-stations"])
 def test_batches_of_chunks_give_the_edges_and_crossings_of_one_chunk_at_a_time(preset, monkeypatch):
-    cfg = _rig(preset)
+    cfg = mixed_rig(preset, count=3)
     one = _world(cfg, 3, 1, monkeypatch)
     assert one._batch_max == 1
     steps = list(range(500_000_000_000, END_PS, 500_000_000_000)) + [END_PS]
@@ -78,7 +61,7 @@ def test_free_running_stations_make_one_chunk_at_a_time(monkeypatch):
 
 def test_a_short_run_makes_little_light_ahead(monkeypatch):
     """Batches grow from one chunk: a run of a few seconds computes the first two chunks, as before."""
-    world = _world(_rig("paper"), 1, 10**6, monkeypatch)
+    world = _world(mixed_rig("paper", count=3), 1, 10**6, monkeypatch)
     world.advance(int(3e12))
     # chunks 0 and 1 (the next production time is chunk 1's origin) and the draws chunk 1 needs: as one
     # chunk at a time; a first batch of 8 chunks would have drawn 9
@@ -86,13 +69,13 @@ def test_a_short_run_makes_little_light_ahead(monkeypatch):
 
 
 def test_no_objects_with_batches_give_nothing(monkeypatch):
-    cfg = dataclasses.replace(_rig("two-stations"), objects=())
+    cfg = dataclasses.replace(mixed_rig("two-stations", count=3), objects=())
     world = _world(cfg, 1, 10**6, monkeypatch)
     assert world.advance(END_PS) == [] and world.take_crossings() == []
 
 
 def test_crossings_stay_frozen_dataclasses_that_travel_between_processes():
-    world = World(_rig("paper"), 2)
+    world = World(mixed_rig("paper", count=3), 2)
     world.advance(int(2e12))
     crossings = world.take_crossings()
     assert len(crossings) > 100

@@ -109,3 +109,27 @@ def crossing_key(c) -> tuple:
     """A crossing's every field to the bit (angle and position as their bytes), for exact comparisons."""
     return (c.time_ps, c.object_id, c.sensor, c.axis, c.station, c.lit, type(c.time_ps), type(c.lit),
             np.float64(c.angle_rad).tobytes(), np.asarray(c.position, np.float64).tobytes(), np.shape(c.position))
+
+
+def mixed_rig(preset: str, count: int = 4, **room) -> WorldConfig:
+    """A preset's world with the first ``count`` of four objects of different sizes (3 and 4 sensors): a
+    moving one with a body that shades its own sensors, a still one, a circling one, a randomly moving
+    one; a room occluder in the light's way; ``room`` overrides the preset's [room]."""
+    table = preset_table(preset)
+    table["room"] = {**table.get("room", {}), **room}
+    if room.get("sharing") == "free-running":
+        for k, st in enumerate(table["base_stations"]):
+            st["rotor_rate_hz"], st["first_sync_s"] = 15.0 + 0.04 * k, 0.001 + 0.013 * k
+    table["occluders"] = [{"center_m": [0.1, 0.9, 0.05], "radius_m": 0.12}]
+    table["objects"] = [
+        {"constellation": "paper-triangle", "trajectory": {"type": "lissajous", "center_m": [0.0, 1.5, 0.0],
+                                                           "amplitude_m": [0.3, 0.1, 0.1], "frequency_hz": [0.3, 0.2, 0.25]},
+         "body": [{"center_m": [0.0, 0.0, -0.02], "radius_m": 0.015}]},
+        {"constellation": "quad", "trajectory": {"type": "static", "position_m": [-0.4, 1.8, 0.2],
+                                                                              "orientation": "face-base"}},
+        {"constellation": "quad", "trajectory": {"type": "circle", "center_m": [-0.2, 1.6, 0.0], "radius_m": 0.15,
+                                                 "period_s": 3.0}},
+        {"constellation": "paper-triangle", "trajectory": {"type": "random", "center_m": [0.1, 2.0, -0.1],
+                                                           "extent_m": [0.2, 0.2, 0.1]}},
+    ][:count]
+    return WorldConfig.from_table(table)
