@@ -282,12 +282,13 @@ class PoseTracker:
         """``update`` for a caller whose inputs are already checked: ``axis`` 0 or 1, ``station`` one of
         the tracker's, ``angles`` and ``times_s`` N floats each (lists or float64 arrays), ``time_s`` a
         float (the host pipeline's sweeps). The same result and state as ``update``, without the checks."""
-        if self._native is None or not self._hyps or self.adaptive_noise:
+        buffers = self.sweep_buffers()
+        if buffers is None:
             return self.update(axis, angles, time_s, times_s=times_s, station=station)
         # The C reads the sweep from the tracker's own buffers: no arrays to make per sweep. The angles
         # are kept as given for a restart (_try_start makes them an array).
         n = len(angles)
-        z_c, t_c = self._z_c, self._times_c
+        z_c, t_c = buffers
         z_c[0:n] = angles
         t_c[0:n] = times_s
         return self._update_native(axis, angles, t_c, time_s, station, n, z_c)
@@ -323,9 +324,7 @@ class PoseTracker:
         if seen:
             self._reported = int(best)   # as _best_index, which update calls only with angles
             if accepted:
-                self._nis = nis = 0.8 * self._nis + 0.2 * nis     # _adapt, inline
-                self.q_scale = (min(1.0, self.q_scale * 3.0) if nis > _NIS_HIGH
-                                else max(self.quiet_ratio, self.q_scale * _Q_DECAY))
+                self._adapt(nis, None, None, None)
                 self.last_used[station] = t_ref
                 if count == 1 and pose_ok and (axis != 1 or n != 3):
                     # _finish_sweep's common case: accepted, one hypothesis, no twins to look for

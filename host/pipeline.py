@@ -475,38 +475,70 @@ class HostPipeline:
             self._event(EventLevel.WARNING, EventCode.NACK, dev.id,
                         f"device {dev.id} refused {what}: {_nack_reason(msg.reason)}")
 
-    def _steady_sweep(self, sweep: Sweep, out: list[PoseOutput]) -> bool:
-        """_message for a Sweep in the common case, done in one place: one station at the identity, the
-        device known with its DeviceInfo, its tracker a running PoseTracker, no sequence gap, and the window
-        usable as it is. False, having changed nothing, where any of
-        these does not hold: _message then takes it, with every check and event."""
-        dev = self.devices.get(sweep.device)
-        if dev is None or not self._one_station:    # (session.receive: a Sweep or Crossing answers no command)
-            return False
+    def _steady_device(self, device: int, seq: int, station: int, n: int, sync: int,
+                       period_ticks: int) -> tuple[_Device, float] | None:
+        """The device and its tick rate (Hz) where a Sweep with these header fields takes a steady path: one
+        station at the identity, the device known with its DeviceInfo, its tracker a running PoseTracker, no
+        sequence gap, its sensor count and a rotor period it knows. None, having changed nothing, otherwise."""
+        dev = self.devices.get(device)
+        if dev is None or not self._one_station:    # (session.receive: a Sweep answers no command)
+            return None
         info, tracker, last_sync, last_seq = dev.info, dev.tracker, dev.last_sync_tick, dev.last_seq
         if info is None or type(tracker) is not PoseTracker or last_sync is None or last_seq is None:
-            return False
-        seq, pulses, sync, period_ticks = sweep.seq, sweep.pulses, sweep.sync_tick, sweep.period_ticks
+            return None
         constellation = dev.constellation
-        if ((seq - last_seq - 1) & 0xFFFF or constellation is None or sweep.base_station != 0 or sync < last_sync
-                or period_ticks <= 0 or len(pulses) != constellation.size or 0 not in dev.periods):
-            return False
+        if ((seq - last_seq - 1) & 0xFFFF or constellation is None or station != 0 or sync < last_sync
+                or period_ticks <= 0 or n != constellation.size or 0 not in dev.periods):
+            return None
         period = dev.period_ticks
         tick_hz = info.timer_clock_hz / (info.prescaler + 1)    # DeviceInfo.tick_hz
         if (period and abs(period_ticks - period) > PERIOD_CHANGE * period) or not tick_hz > 0:
-            return False
-        timing = self.config.timing
-        if timing != "centre" and timing != "rising":
-            return False
-        # What _message, _sweep, _window_opens and _use_sweep do with it, in their order.
+            return None
+        return dev, tick_hz
+
+    def _steady_use(self, dev: _Device, seq: int, seen: int, multiple: int, flags, sync: int) -> None:
+        """A steady Sweep's bookkeeping, as _message, _sweep and _window_opens do it: its seq, the counts
+        (``seen`` SEEN pulses, ``multiple`` of them MULTIPLE; ``flags()`` every pulse's flags, for
+        _count_multiple's check) and its sync."""
         dev.last_seq = seq
         stats = self.stats
         stats.sweeps += 1
+        counts = dev.slots.get(0)
+        if counts is None or counts[0] + seen >= FOREIGN_CHECK_PULSES:
+            self._count_multiple(dev, 0, flags())
+        else:
+            counts[0] += seen
+            counts[1] += multiple
+        by_station = stats.sweeps_by_station
+        by_station[0] = by_station.get(0, 0) + 1
+        dev.last_sync_tick = sync
+        dev.last_sync[0] = sync
+
+    def _steady_pose(self, dev: _Device, estimate, seq: int, index: int, axis: int, seen: tuple,
+                     out: list[PoseOutput]) -> None:
+        """_use_sweep's end for a steady Sweep the tracker took: the pose out, if it gave one."""
+        stats = self.stats
+        stats.sweeps_used += 1
+        if estimate is not None:
+            out.append(_pose_output(dev.id, estimate.time_s, self._now, seq, index, axis, estimate, seen,
+                                    0 in dev.calibrations, 0, _STATION_0, None))
+            stats.poses += 1
+            stats.last_residual = float(estimate.rms_residual)
+
+    def _steady_sweep(self, sweep: Sweep, out: list[PoseOutput]) -> bool:
+        """_message for a Sweep in the common case (_steady_device's), done in one place. False, having changed
+        nothing, where it does not hold: _message then takes it, with every check and event."""
+        seq, pulses, sync = sweep.seq, sweep.pulses, sweep.sync_tick
+        timing = self.config.timing
+        target = self._steady_device(sweep.device, seq, sweep.base_station, len(pulses), sync, sweep.period_ticks)
+        if target is None or (timing != "centre" and timing != "rising"):
+            return False
+        dev, tick_hz = target
         # One pass over the pulses: _count_multiple's counts, sweep_angles_times' numbers (centre timing:
         # SEEN and not NO_FALL) and PoseOutput.seen.
         seen = multiple = 0
         nan = math.nan
-        scale = 2.0 * math.pi / period_ticks
+        scale = 2.0 * math.pi / sweep.period_ticks
         angles, times, seen_flags = [], [], []
         for p in pulses:
             f = p.flags
@@ -526,30 +558,15 @@ class HostPipeline:
                 seen_flags.append(False)
                 angles.append(nan)
                 times.append(nan)
-        counts = dev.slots.get(0)
-        if counts is None or counts[0] + seen >= FOREIGN_CHECK_PULSES:
-            self._count_multiple(dev, 0, [p.flags for p in pulses])
-        else:
-            counts[0] += seen
-            counts[1] += multiple
-        by_station = stats.sweeps_by_station
-        by_station[0] = by_station.get(0, 0) + 1
-        dev.last_sync_tick = sync
-        dev.last_sync[0] = sync
+        self._steady_use(dev, seq, seen, multiple, lambda: [p.flags for p in pulses], sync)
         try:
             if timing != "centre":
                 angles, times = sweep_angles_times(sweep, tick_hz, timing=timing)
-            estimate = tracker.update_unchecked(sweep.axis, angles, sync / tick_hz, times)
+            estimate = dev.tracker.update_unchecked(sweep.axis, angles, sync / tick_hz, times)
         except (ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
             self._solver_error(dev, f"sweep {sweep.sweep_index}", exc)
             return True
-        stats.sweeps_used += 1
-        if estimate is not None:
-            out.append(_pose_output(dev.id, estimate.time_s, self._now, seq, sweep.sweep_index, sweep.axis,
-                                    estimate, tuple(seen_flags), 0 in dev.calibrations,
-                                    0, _STATION_0, None))
-            stats.poses += 1
-            stats.last_residual = float(estimate.rms_residual)
+        self._steady_pose(dev, estimate, seq, sweep.sweep_index, sweep.axis, tuple(seen_flags), out)
         return True
 
     def _steady_frame(self, frame: tuple[bytes, int, int], out: list[PoseOutput]) -> bool:
@@ -559,23 +576,14 @@ class HostPipeline:
         changed nothing, where a check fails or the tracker cannot take a sweep so (no track yet, no compiled
         code): the frame is then decoded and goes _steady_sweep or _message."""
         payload, seq, device = frame
-        dev = self.devices.get(device)
-        if dev is None or not self._one_station:    # (session.receive: a Sweep answers no command)
-            return False
-        info, tracker, last_sync, last_seq = dev.info, dev.tracker, dev.last_sync_tick, dev.last_seq
-        if info is None or type(tracker) is not PoseTracker or last_sync is None or last_seq is None:
-            return False
-        buffers = tracker.sweep_buffers()
-        if buffers is None or self.config.timing != "centre":   # (the C computes centre timing's numbers)
-            return False
         axis, station, n, _, index, sync, period_ticks = _SWEEP_HEAD(payload)
-        constellation = dev.constellation
-        if ((seq - last_seq - 1) & 0xFFFF or constellation is None or station != 0 or sync < last_sync
-                or period_ticks <= 0 or n != constellation.size or 0 not in dev.periods):
+        target = self._steady_device(device, seq, station, n, sync, period_ticks)
+        if target is None or self.config.timing != "centre":   # (the C computes centre timing's numbers)
             return False
-        period = dev.period_ticks
-        tick_hz = info.timer_clock_hz / (info.prescaler + 1)    # DeviceInfo.tick_hz
-        if (period and abs(period_ticks - period) > PERIOD_CHANGE * period) or not tick_hz > 0:
+        dev, tick_hz = target
+        tracker = dev.tracker
+        buffers = tracker.sweep_buffers()
+        if buffers is None:
             return False
         # The angles and times _steady_sweep computes (centre timing), _count_multiple's counts and the SEEN
         # sensors, into the tracker's scratch buffers (no state of either changes here).
@@ -583,36 +591,18 @@ class HostPipeline:
         if self._native.lib.sweep_centre_angles(payload, n, sync, _TWO_PI / period_ticks, tick_hz, *buffers,
                                                 counts, mask):
             return False
-        # What _message, _sweep, _window_opens and _use_sweep do with it, in their order.
-        dev.last_seq = seq
-        stats = self.stats
-        stats.sweeps += 1
-        seen = counts[0]
-        slot = dev.slots.get(0)
-        if slot is None or slot[0] + seen >= FOREIGN_CHECK_PULSES:
-            self._count_multiple(dev, 0, [payload[_PULSE_FLAGS_AT + PULSE_SIZE * i] for i in range(n)])
-        else:
-            slot[0] += seen
-            slot[1] += counts[1]
-        by_station = stats.sweeps_by_station
-        by_station[0] = by_station.get(0, 0) + 1
-        dev.last_sync_tick = sync
-        dev.last_sync[0] = sync
+        self._steady_use(dev, seq, counts[0], counts[1],
+                         lambda: [payload[_PULSE_FLAGS_AT + PULSE_SIZE * i] for i in range(n)], sync)
         try:
             estimate = tracker.update_buffered(axis, sync / tick_hz)
         except (ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
             self._solver_error(dev, f"sweep {index}", exc)
             return True
-        stats.sweeps_used += 1
-        if estimate is not None:
-            key = n, mask[0]
-            seen_flags = self._seen_of.get(key)
-            if seen_flags is None:  # per sensor: SEEN (tuples kept, not rebuilt per sweep)
-                seen_flags = self._seen_of[key] = tuple(bool(key[1] >> i & 1) for i in range(n))
-            out.append(_pose_output(dev.id, estimate.time_s, self._now, seq, index, axis, estimate, seen_flags,
-                                    0 in dev.calibrations, 0, _STATION_0, None))
-            stats.poses += 1
-            stats.last_residual = float(estimate.rms_residual)
+        key = n, mask[0]
+        seen_flags = self._seen_of.get(key)
+        if seen_flags is None:  # per sensor: SEEN (tuples kept, not rebuilt per sweep)
+            seen_flags = self._seen_of[key] = tuple(bool(key[1] >> i & 1) for i in range(n))
+        self._steady_pose(dev, estimate, seq, index, axis, seen_flags, out)
         return True
 
     def _steady_sweep_start(self, start: SweepStart) -> bool:
