@@ -72,6 +72,7 @@ class ChunkBatch:
         self.chunks = chunks
         self.K = len(chunks[0].period[0])
         self._both = None
+        self._rows = None
         first = chunks[0]
         if len(chunks) == 1:
             self.origin_rows = np.full(self.K, float(first.origin))
@@ -95,6 +96,12 @@ class ChunkBatch:
                                s.sync, s.bit)
         return self._both
 
+    def rotor_rows(self) -> RotorRows:
+        """both_rotors' rotor 0 as RotorRows: its per-row constants made once for the batch's rounds."""
+        if self._rows is None:
+            self._rows = RotorRows(self.both_rotors())
+        return self._rows
+
     def time_of_angle(self, rotor: int, angle: np.ndarray) -> np.ndarray:
         """Chunk.time_of_angle of every row (its own chunk's offsets, ps): angle (B K, ...)."""
         return self.stacked.time_of_angle(rotor, angle)
@@ -113,6 +120,49 @@ class ChunkBatch:
             return self.chunks[0].lasers_on(t)
         K = self.K
         return np.concatenate([ch.lasers_on(t[j * K:(j + 1) * K]) for j, ch in enumerate(self.chunks)])
+
+
+class RotorRows:
+    """Chunk.time_of_angle and Chunk.angle_rate of one chunk's rotor 0 for angles (rows, columns), one
+    row per revolution: each row's constants are shaped once (a crossing solver asks for several
+    rounds, with ever fewer columns), and time_and_rate shares the harmonics' sines and cosines. The
+    same elementwise operations on the same values in the same order, and the same sums over the
+    harmonics (shape (rows, columns, HARMONICS)), as Chunk's: the same bits."""
+
+    def __init__(self, chunk: Chunk):
+        """`chunk`'s rotor 0 (a ChunkBatch's both_rotors(): R1's rows, then R2's)."""
+        period, coef = chunk.period[0], chunk.coef[0]
+        rows = len(period)
+        self.zero = chunk.zero[0][:-1].reshape(rows, 1)
+        self.period = period.reshape(rows, 1)
+        self.scale = self.period / (2 * np.pi)      # as Chunk's period / (2 pi) * (...), evaluated left to right
+        self.a = coef[..., 0].reshape(rows, 1, HARMONICS)
+        self.b = coef[..., 1].reshape(rows, 1, HARMONICS)
+        self.h = np.arange(1, HARMONICS + 1)
+
+    def _harmonics(self, angle: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        ha = angle[..., None] * self.h
+        return np.sin(ha), np.cos(ha)
+
+    def _offsets(self, angle: np.ndarray, sin: np.ndarray, cos: np.ndarray) -> np.ndarray:
+        error = self.a * sin
+        error += self.b * (cos - 1)
+        return self.zero + self.scale * (angle + np.sum(error, -1))
+
+    def _rates(self, sin: np.ndarray, cos: np.ndarray) -> np.ndarray:
+        slope = self.a * cos
+        slope -= self.b * sin
+        slope *= self.h
+        return 2 * np.pi / (self.period * (1 + np.sum(slope, -1)))
+
+    def time_of_angle(self, angle: np.ndarray) -> np.ndarray:
+        """Offsets (ps) at which each row's revolution is at `angle` (rows, columns)."""
+        return self._offsets(angle, *self._harmonics(angle))
+
+    def time_and_rate(self, angle: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """time_of_angle and d angle / dt (rad/ps) at `angle` (rows, columns)."""
+        sin, cos = self._harmonics(angle)
+        return self._offsets(angle, sin, cos), self._rates(sin, cos)
 
 
 def _harmonic_terms(coef, angle):

@@ -117,6 +117,11 @@ class _Object:
         nrm = np.swapaxes(rot @ self.constellation.normals.T, 1, 2)
         return pos, nrm, rot, p
 
+    def positions_at(self, t_s: np.ndarray) -> np.ndarray:
+        """The positions of sensors_at alone, by the same products (the crossing solver's first guess)."""
+        rot, p = self.trajectory.pose(t_s)
+        return np.swapaxes(rot @ self.constellation.positions.T, 1, 2) + p[:, None, :]
+
     def positions_at_own_times(self, t_s: np.ndarray) -> np.ndarray:
         """The positions of sensors_at_own_times alone (the crossing solver needs no normals)."""
         shape = t_s.shape
@@ -134,6 +139,21 @@ class _Object:
         return pos, nrm, rot, p
 
 
+@dataclass(frozen=True, slots=True)
+class _RotorPairRows:
+    """Both rotors' constants per row (R1's rows, then R2's): axis points in the station's frame (2 n,
+    1, 3) and the room's, and the cosines of the fans' tilts (2 n, 1)."""
+
+    center: np.ndarray
+    center_room: np.ndarray
+    cos_tilt: np.ndarray
+
+
+def _per_row(values, n: int) -> np.ndarray:
+    """(2 n, 1, ...): rotor k's value (values[k]) on each of its n rows, R1's rows then R2's."""
+    return np.repeat(np.array(values, float), n, axis=0)[:, None]
+
+
 class _Station:
     """One base station: its slot, config, pose and timeline; `aligned` when its chunks are station 0's."""
 
@@ -142,6 +162,19 @@ class _Station:
         self.slot, self.config, self.imp, self.timeline, self.aligned = slot, config, imperfections, timeline, aligned
         self.identity = config.is_identity
         self.rotation, self.position = config.rotation, np.array(config.position_m)
+        rotors = (config.azimuth_rotor, config.elevation_rotor)
+        self.tilts = tuple(r.fan_tilt_rad for r in rotors)
+        self._centers = [np.array(r.axis_offset_m, float) for r in rotors]
+        self._rows: dict[int, _RotorPairRows] = {}
+
+    def rotor_pair_rows(self, n: int) -> _RotorPairRows:
+        """The per-row constants of both rotors' 2 n rows (R1's n, then R2's), made once per batch size."""
+        rows = self._rows.get(n)
+        if rows is None:
+            rows = self._rows[n] = _RotorPairRows(
+                _per_row(self._centers, n), _per_row([self.to_room(c) for c in self._centers], n),
+                _per_row([np.cos(t) for t in self.tilts], n))   # each as a scalar cos, as one rotor alone
+        return rows
 
     def to_station(self, v: np.ndarray, direction: bool = False) -> np.ndarray:
         """Room-frame points (or directions) (..., 3) in this station's frame: R^T (v - t)."""
@@ -290,11 +323,6 @@ class _LaserRows:
     def rows(self, which: slice) -> _LaserRows:
         """The same fields' rows `which`."""
         return _LaserRows(*(getattr(self, f.name)[which] for f in dataclasses.fields(self)))
-
-
-def _per_row(values, n: int) -> np.ndarray:
-    """(2 n, 1, ...): rotor k's value (values[k]) on each of its n rows, R1's rows then R2's."""
-    return np.repeat(np.array(values, float), n, axis=0)[:, None]
 
 
 class _Light:
@@ -681,9 +709,7 @@ class World:
         n = B * K
         groups = 2 * B    # (rotor, chunk): K consecutive rows each
         both = batch.both_rotors()
-        rotors = (st.config.azimuth_rotor, st.config.elevation_rotor)
-        tilts = tuple(r.fan_tilt_rad for r in rotors)
-        center = np.repeat(np.array([r.axis_offset_m for r in rotors], float), n, axis=0)[:, None, :]  # (2 n, 1, 3)
+        center, tilts = st.rotor_pair_rows(n).center, st.tilts    # (2 n, 1, 3)
         origin_rows = np.concatenate([batch.origin_rows, batch.origin_rows])[:, None]
 
         def plane_angle(pos):
@@ -691,7 +717,7 @@ class World:
 
         t_mid = both.zero[0][:-1] + both.period[0] / 2
         t_mid_s = (origin_rows[:, 0] + t_mid) * 1e-12
-        angle = plane_angle(self._to_station_each(st, [obj.sensors_at(t_mid_s)[0] for obj in self.objects]))
+        angle = plane_angle(self._to_station_each(st, [obj.positions_at(t_mid_s) for obj in self.objects]))
         ok = np.ones(angle.shape, bool)
         # Fixed-point iteration a <- angle(q(t(a))); it contracts by r = (sensor's angular speed seen
         # from the rotor) / (rotor's), and Aitken's extrapolation a + step / (1 - r), with r measured
@@ -699,48 +725,53 @@ class World:
         # sensor's plane angle does not depend on when: its objects do not iterate.
         active = [k for k, obj in enumerate(self.objects) if not obj.trajectory.is_static]
         if active:
-            self._iterate_crossings(st, both, origin_rows, plane_angle, groups, K, active, angle, ok)
+            self._iterate_crossings(st, batch.rotor_rows(), origin_rows, plane_angle, groups, K, active, angle, ok)
         return angle, ok
 
-    def _iterate_crossings(self, st: _Station, both, origin_rows, plane_angle, groups: int, K: int,
+    def _iterate_crossings(self, st: _Station, rotor_rows, origin_rows, plane_angle, groups: int, K: int,
                            active: list, angle: np.ndarray, ok: np.ndarray) -> None:
         """_solve_crossings' fixed-point rounds for the moving objects `active`, in place on angle, ok."""
         cols = np.concatenate([np.arange(self._slices[k].start, self._slices[k].stop) for k in active])
         iterated = cols
         a = angle[:, cols]
         widths = [self._slices[k].stop - self._slices[k].start for k in active]
-        previous = np.zeros(a.shape)
-        step = None
-        frozen = np.zeros((groups, len(active)), bool)   # (rotor and chunk, object) groups that have converged
+        starts = np.cumsum([0] + widths[:-1])   # each active object's first column in a
+        previous = step = None
+        frozen = None   # (rotor and chunk, object) groups that have converged; None: none yet
         for _ in range(60):
-            t_s = (origin_rows + both.time_of_angle(0, a)) * 1e-12
-            bounds = np.cumsum(widths)[:-1]
-            parts = np.split(t_s, bounds, axis=1) if len(active) > 1 else [t_s]
+            t_s = (origin_rows + rotor_rows.time_of_angle(a)) * 1e-12
+            parts = np.split(t_s, starts[1:], axis=1) if len(active) > 1 else [t_s]
             new = plane_angle(self._to_station_each(
                 st, [self.objects[k].positions_at_own_times(ts) for k, ts in zip(active, parts)]))
             new_step = np.mod(new - a + np.pi, 2 * np.pi) - np.pi
-            ratio = np.divide(new_step, previous, out=np.zeros_like(new_step), where=np.abs(previous) > 1e-11)
-            ratio = np.where(np.abs(ratio) < 0.5, ratio, 0.0)
-            new_a = a + new_step / (1 - ratio)
-            if frozen.any():   # converged groups stay as they were when they converged
+            if previous is None:   # no step before: the ratio is 0, and a + step / (1 - 0) is a + step
+                new_a = a + new_step
+            else:
+                ratio = np.divide(new_step, previous, out=np.zeros_like(new_step), where=np.abs(previous) > 1e-11)
+                ratio = np.where(np.abs(ratio) < 0.5, ratio, 0.0)
+                new_a = a + new_step / (1 - ratio)
+            if frozen is not None:   # converged groups stay as they were when they converged
                 keep = np.repeat(np.repeat(frozen, widths, axis=1), K, axis=0)
                 a, previous, step = np.where(keep, a, new_a), np.where(keep, previous, new_step), np.where(keep, step, new_step)
             else:
                 a, previous, step = new_a, new_step, new_step
             small = (np.abs(step) < 1e-12).reshape(groups, K, -1).all(axis=1)   # 1e-12 rad of rotor turn is 0.01 ps at 15 Hz
-            frozen = (np.stack([chunk.all(axis=1) for chunk in np.split(small, bounds, axis=1)], 1) if len(active) > 1
-                      else small.all(axis=1, keepdims=True))
-            done = frozen.all(axis=0).tolist()
-            if any(done):   # those objects have converged in every group: their angles are final, all ok
+            frozen = np.logical_and.reduceat(small, starts, axis=1)   # per object: all its columns
+            if not frozen.any():
+                frozen = None
+                continue
+            done = frozen.all(axis=0)
+            if done.any():   # those objects have converged in every group: their angles are final, all ok
                 done_cols = np.repeat(done, widths)
                 angle[:, cols[done_cols]] = a[:, done_cols]
+                if done.all():
+                    break
                 keep_cols = ~done_cols
                 cols, a, previous, step = cols[keep_cols], a[:, keep_cols], previous[:, keep_cols], step[:, keep_cols]
-                frozen = frozen[:, [not d for d in done]]
-                active = [k for k, d in zip(active, done) if not d]
-                widths = [w for w, d in zip(widths, done) if not d]
-                if not active:
-                    break
+                frozen = frozen[:, ~done]
+                active = [k for k, d in zip(active, done.tolist()) if not d]
+                widths = [w for w, d in zip(widths, done.tolist()) if not d]
+                starts = np.cumsum([0] + widths[:-1])
         else:
             angle[:, cols] = a
             ok[:, cols] = np.abs(step) < 1e-9
@@ -752,43 +783,39 @@ class World:
         then R2's): elementwise maths
         gives each element the bits it has alone, products and the pose per object, random draws per
         object, rotor and chunk in the order of one chunk at a time."""
-        rotors = (st.config.azimuth_rotor, st.config.elevation_rotor)
-        laser, imp, K = self.config.laser, st.imp, batch.K
-        n = len(batch.chunks) * K
-        both = batch.both_rotors()
-        centers = [np.array(r.axis_offset_m) for r in rotors]
-        center = _per_row(centers, n)                                      # (2 n, 1, 3)
-        center_room = _per_row([st.to_room(c) for c in centers], n)
-        tilt = [r.fan_tilt_rad for r in rotors]
+        laser, imp, K, B = self.config.laser, st.imp, batch.K, len(batch.chunks)
+        n = B * K
+        pair = st.rotor_pair_rows(n)
         angle, ok = self._solve_crossings(st, batch)
-        t = both.time_of_angle(0, angle)                                   # (2 n, columns) ps offsets
+        t, rate = batch.rotor_rows().time_and_rate(angle)                  # (2 n, columns) ps offsets, rad/ps
         for half in (slice(0, n), slice(n, 2 * n)):   # time division: the laser is dark outside the station's turns
             ok[half] &= batch.lasers_on(t[half])
         t_s = (np.concatenate([batch.origin_rows, batch.origin_rows])[:, None] + t) * 1e-12
         each = [obj.sensors_at_own_times(t_s[:, sl]) for obj, sl in zip(self.objects, self._slices)]
-        pos_room = np.concatenate([e[0] for e in each], axis=1)
+        pos_room = np.concatenate([e[0] for e in each], axis=1) if len(each) > 1 else each[0][0]
         pos = self._to_station_each(st, [e[0] for e in each])
         nrm = self._to_station_each(st, [e[1] for e in each], direction=True)
-        q = pos - center
+        q = pos - pair.center
         r = np.linalg.norm(q, axis=-1)
         cos_inc = -np.sum(nrm * q, -1) / r
         along = optics.along_rays(angle.reshape(2, n, -1), q.reshape(2, n, -1, 3)).reshape(2 * n, -1)
         in_fan = optics.fan_elevation_of(along, q) <= laser.fan_half_angle_rad
-        # drop, reflection, its delay, its gain: fixed draws, from each object's own stream, chunk by chunk
-        u = np.concatenate([np.concatenate([obj.laser_rng[st.slot][axis].random((4, K, obj.constellation.size))
-                                            for axis in (0, 1) for _ in batch.chunks], axis=1)
-                            for obj in self.objects], axis=2)
-        blocked = np.concatenate([self._blocked(obj, e[0], np.broadcast_to(center_room, e[0].shape), e[2], e[3])
-                                  for obj, e in zip(self.objects, each)], axis=1)
+        # drop, reflection, its delay, its gain: fixed draws, from each object's own stream, chunk by
+        # chunk (one draw of the batch's chunks is each chunk's draw after the other: a row-major fill)
+        u = [np.concatenate([obj.laser_rng[st.slot][axis].random((B, 4, K, obj.constellation.size))
+                             .swapaxes(0, 1).reshape(4, n, -1) for axis in (0, 1)], axis=1)
+             for obj in self.objects]
+        u = u[0] if len(u) == 1 else np.concatenate(u, axis=2)
+        blocked = [self._blocked(obj, e[0], np.broadcast_to(pair.center_room, e[0].shape), e[2], e[3])
+                   for obj, e in zip(self.objects, each)]
+        blocked = blocked[0] if len(blocked) == 1 else np.concatenate(blocked, axis=1)
         lit = ok & in_fan & (cos_inc >= self._cos_fov) & ~blocked & (u[0] >= imp.drop_probability)
         # How fast the fan's plane passes the (moving) sensor: ds/dt = -cos(tilt) (u . q) da/dt + n . v.
-        rate = both.angle_rate(0, angle)
-        cos_tilt = _per_row([np.cos(t) for t in tilt], n)   # each as a scalar cos, as one rotor alone
-        speed = cos_tilt * along * rate                                    # m/ps
+        speed = pair.cos_tilt * along * rate                               # m/ps
         moving = [k for k, obj in enumerate(self.objects) if not obj.trajectory.is_static]
         if moving:
             h = 1e-6  # a forward difference is plenty: n . v changes the width by < 1 %
-            fan_normal = optics.normals(angle.reshape(2, n, -1), tilt).reshape(2 * n, -1, 3)
+            fan_normal = optics.normals(angle.reshape(2, n, -1), st.tilts).reshape(2 * n, -1, 3)
             for k in moving:
                 sl, obj = self._slices[k], self.objects[k]
                 p_plus = obj.positions_at_own_times(t_s[:, sl] + h)
