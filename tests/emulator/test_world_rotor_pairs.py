@@ -14,6 +14,7 @@ from scipy.optimize import brentq
 
 from emulator import World, WorldConfig, optics, trajectory
 from emulator.timeline import ChunkBatch
+from tests.helpers.world import mixed_rig
 
 TILTS = (0.001, -0.0015)
 
@@ -80,6 +81,39 @@ def test_both_rotors_chunk_gives_each_rotors_times_and_rates_to_the_bit(chunks):
     for k, rows in ((0, slice(0, n)), (1, slice(n, 2 * n))):
         assert t[rows].tobytes() == batch.time_of_angle(k, a[rows]).tobytes()
         assert rate[rows].tobytes() == batch.angle_rate(k, a[rows]).tobytes()
+
+
+@pytest.mark.parametrize("chunks", [1, 2])
+def test_rotor_rows_give_the_chunks_times_and_rates_to_the_bit(chunks):
+    """RotorRows (the solver's per-batch constants) against Chunk's own formulas, at angles across the
+    wrap (0, just under 2 pi, past it, negative), for every column count the solver's rounds use
+    (objects drop out as they converge), alone and with the rate sharing the harmonics."""
+    world = World(_paper(), 3)
+    batch = ChunkBatch([world.timeline.chunk(c) for c in range(chunks)])
+    both, rows = batch.both_rotors(), batch.rotor_rows()
+    assert batch.rotor_rows() is rows   # made once per batch
+    rng = np.random.default_rng(12)
+    a = rng.uniform(-0.5, 2 * np.pi + 0.5, (2 * chunks * batch.K, 7))
+    a[:, 0], a[:, 1], a[0, 2] = 0.0, np.nextafter(2 * np.pi, 0), -0.0
+    for cols in (7, 3, 1):
+        angle = np.ascontiguousarray(a[:, :cols])
+        t, rate = rows.time_and_rate(angle)
+        assert t.shape == rate.shape == angle.shape
+        assert t.tobytes() == both.time_of_angle(0, angle).tobytes() == rows.time_of_angle(angle).tobytes()
+        assert rate.tobytes() == both.angle_rate(0, angle).tobytes()
+    # The imperfections are on: the harmonics move the times (else the check would be of z + T a / 2 pi alone).
+    plain = both.zero[0][:-1, None] + both.period[0][:, None] / (2 * np.pi) * a
+    assert np.max(np.abs(rows.time_of_angle(a) - plain)) > 1e3   # ps
+
+
+def test_first_guess_positions_are_the_poses_positions_to_the_bit():
+    """The crossing solver's first guess takes positions alone: the positions sensors_at gives, for
+    every kind of trajectory of the mixed rig (moving, still, circling, random)."""
+    world = World(mixed_rig("paper"), 4)
+    t_s = np.linspace(0.0, 9.0, 129)
+    for obj in world.objects:
+        assert obj.positions_at(t_s).tobytes() == obj.sensors_at(t_s)[0].tobytes()
+    assert len(world.objects) == 4
 
 
 def test_moving_sensors_crossings_are_where_each_fan_contains_them():
