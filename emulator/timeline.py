@@ -247,20 +247,24 @@ class Timeline:
             # numpy scalars, at a fraction of the cost per revolution).
             drift_gain = imp.drift_ppm * 1e-6 * math.sqrt(1 - decay ** 2)
             speed_gain = imp.speed_residual_ppm * 1e-6 * math.sqrt(1 - rho ** 2)
-            period, z_int, z_frac = [], [], []
+            # The recurrences' inputs (gain x normal) and the periods from them are elementwise: numpy
+            # gives each the bits of the same double operation on Python floats.
+            drifts, speeds, z_int, z_frac = [], [], [], []
             drift, speed, zi, zf = self._drift, self._speed, self._z_int, self._z_frac
-            for g_drift, g_speed in zip(g[:, 0].tolist(), g[:, 1].tolist()):
-                drift = decay * drift + drift_gain * g_drift
-                speed = rho * speed + speed_gain * g_speed
+            for kick_drift, kick_speed in zip((drift_gain * g[:, 0]).tolist(), (speed_gain * g[:, 1]).tolist()):
+                drift = decay * drift + kick_drift
+                speed = rho * speed + kick_speed
+                drifts.append(drift), speeds.append(speed)
+            period = T0 * (1 + np.array(drifts) + np.array(speeds))
+            floor = math.floor
+            for p in period.tolist():
                 z_int.append(zi), z_frac.append(zf)
-                p = T0 * (1 + drift + speed)
-                period.append(p)
                 zf += p
-                carry = math.floor(zf)
+                carry = floor(zf)
                 zi += carry
                 zf -= carry
             self._drift, self._speed, self._z_int, self._z_frac = drift, speed, zi, zf
-            period, z_int, z_frac = np.array(period), np.array(z_int, np.int64), np.array(z_frac)
+            z_int, z_frac = np.array(z_int, np.int64), np.array(z_frac)
             phase = imp.phase_residual_rad * g[:, 2]
             coef = [_rotor_coefficients(imp, g[:, 5 + rotor * 2 * HARMONICS: 5 + (rotor + 1) * 2 * HARMONICS],
                                         self.wobble_phase[rotor]) for rotor in range(2)]
