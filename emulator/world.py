@@ -541,12 +541,15 @@ class World:
                     light = chunk_light.get(key)
                     g0, r0 = len(gauss), len(rect)
                     if light is not None:
-                        for entry in light.gauss:
-                            gauss.append(entry)
-                            gauss_z.append(rng.standard_normal((3, len(entry[0]))))
-                        for entry in light.rect:
-                            rect.append(entry)
-                            rect_z.append(rng.standard_normal((3, len(entry[0]))))
+                        # One draw is the entries' (3, n) draws one after the other (a row-major fill).
+                        sizes = [3 * len(entry[0]) for entry in light.gauss] + [3 * len(entry[0]) for entry in light.rect]
+                        z, at = rng.standard_normal(sum(sizes)), 0
+                        for entries, zs, n in ((light.gauss, gauss_z, 0), (light.rect, rect_z, len(light.gauss))):
+                            for entry, size in zip(entries, sizes[n:]):
+                                zs.append(z[at:at + size].reshape(3, -1))
+                                at += size
+                        gauss += light.gauss
+                        rect += light.rect
                     spans.append((g0, len(gauss), r0, len(rect)))
                 taken.append((ch_origin, ch_end, spans))
             g_rise, g_fall, g_at = self._seen_edges(frontend.gaussian_edges, gauss, gauss_z)
