@@ -35,16 +35,19 @@ def plane_angles(q: np.ndarray, tilts: tuple[float, float]) -> np.ndarray:
     """plane_angle of both rotors at once: q (2, ..., 3), q[k] the points relative to rotor k's axis
     point, tilts (R1's, R2's). Each element has the bits plane_angle gives it alone (the same
     elementwise operations; -shift is an exact negation)."""
-    a1 = np.stack([q[0, ..., 0], q[1, ..., 2]])
+    a1, h = np.empty(q.shape[:-1]), np.empty(q.shape[:-1])
+    a1[0], a1[1] = q[0, ..., 0], q[1, ..., 2]
+    h[0], h[1] = q[0, ..., 2], q[1, ..., 0]
     a2 = q[..., 1]
-    h = np.stack([q[0, ..., 2], q[1, ..., 0]])
     per_rotor = (2,) + (1,) * (q.ndim - 2)
     tan = np.array([np.tan(t) for t in tilts]).reshape(per_rotor)   # each as plane_angle's scalar tan
-    sign = np.array([1.0, -1.0]).reshape(per_rotor)
     rho = np.hypot(a1, a2)
     x = np.clip(tan * h / np.maximum(rho, 1e-12), -1.0, 1.0)
-    angle = np.arctan2(a2, a1) + sign * np.arcsin(x)
-    return np.mod(angle, TWO_PI)
+    shift = np.arcsin(x)
+    np.multiply(shift[1], -1.0, out=shift[1])   # R2's: -shift (exact; R1's times 1 is itself)
+    angle = np.arctan2(a2, a1)
+    angle += shift
+    return np.mod(angle, TWO_PI, out=angle)
 
 
 def normal(angle: np.ndarray, axis: int, tilt: float) -> np.ndarray:
