@@ -138,7 +138,7 @@ class RotorRows:
         self.scale = self.period / (2 * np.pi)      # as Chunk's period / (2 pi) * (...), evaluated left to right
         self.a = coef[..., 0].reshape(rows, 1, HARMONICS)
         self.b = coef[..., 1].reshape(rows, 1, HARMONICS)
-        self.h = np.arange(1, HARMONICS + 1)
+        self.h = np.arange(1, HARMONICS + 1, dtype=float)   # exact: Chunk's integers, as its products cast them
 
     def _harmonics(self, angle: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         ha = angle[..., None] * self.h
