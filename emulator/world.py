@@ -579,10 +579,12 @@ class World:
             return np.empty(0), np.empty(0), np.zeros(1, np.int64)
         columns = [np.concatenate(c) for c in zip(*entries)]
         rise, fall, seen = edges_of(*columns, self._v_hi, self._v_lo, self._noise, np.concatenate(zs, axis=1))
-        at = np.zeros(len(entries) + 1, np.int64)
-        np.cumsum([np.count_nonzero(s) for s in np.split(seen, np.cumsum([len(e[0]) for e in entries])[:-1])],
-                  out=at[1:])
-        return rise[seen], fall[seen], at
+        # How many seen before each entry's start and after the last: a running count read at the bounds.
+        seen_before = np.zeros(len(seen) + 1, np.int64)
+        np.cumsum(seen, out=seen_before[1:])
+        bounds = np.zeros(len(entries) + 1, np.int64)
+        np.cumsum([len(e[0]) for e in entries], out=bounds[1:])
+        return rise[seen], fall[seen], seen_before[bounds]
 
     def _add_edges(self, rises: list, falls: list, ch_origin: int, key_object, key_sensor) -> None:
         """The final edges of one step, every sensor's rises then its falls, sensor by sensor (the
