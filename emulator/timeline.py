@@ -244,11 +244,10 @@ class Timeline:
             decay = math.exp(-T0 * 1e-12 / imp.drift_time_constant_s)
             rho = imp.speed_residual_correlation
             # The recurrences in Python floats (the same double operations, in the same order, as on
-            # numpy scalars, at a fraction of the cost per revolution).
+            # numpy scalars, at a fraction of the cost per revolution); their inputs (gain x normal)
+            # and the periods from them are elementwise, so numpy's arrays give each the same bits.
             drift_gain = imp.drift_ppm * 1e-6 * math.sqrt(1 - decay ** 2)
             speed_gain = imp.speed_residual_ppm * 1e-6 * math.sqrt(1 - rho ** 2)
-            # The recurrences' inputs (gain x normal) and the periods from them are elementwise: numpy
-            # gives each the bits of the same double operation on Python floats.
             drifts, speeds, z_int, z_frac = [], [], [], []
             drift, speed, zi, zf = self._drift, self._speed, self._z_int, self._z_frac
             for kick_drift, kick_speed in zip((drift_gain * g[:, 0]).tolist(), (speed_gain * g[:, 1]).tolist()):
