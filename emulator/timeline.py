@@ -124,45 +124,64 @@ class ChunkBatch:
 
 class RotorRows:
     """Chunk.time_of_angle and Chunk.angle_rate of one chunk's rotor 0 for angles (rows, columns), one
-    row per revolution: each row's constants are shaped once (a crossing solver asks for several
-    rounds, with ever fewer columns), and time_and_rate shares the harmonics' sines and cosines. The
-    same elementwise operations on the same values in the same order, and the same sums over the
-    harmonics (shape (rows, columns, HARMONICS)), as Chunk's: the same bits."""
+    row per revolution: each row's constants are laid out once at full size, (rows, columns) and
+    (rows, columns, HARMONICS), so that every product is between arrays of one shape (numpy's loops
+    over a broadcast row of 3 or 4 cost several times the arithmetic); a crossing solver asks for
+    several rounds, with ever fewer columns (a slice of the full layout). time_and_rate shares the
+    harmonics' sines and cosines. The same elementwise operations on the same values in the same
+    order, and the same sums over the harmonics (shape (rows, columns, HARMONICS), contiguous), as
+    Chunk's: the same bits."""
 
     def __init__(self, chunk: Chunk):
         """`chunk`'s rotor 0 (a ChunkBatch's both_rotors(): R1's rows, then R2's)."""
         period, coef = chunk.period[0], chunk.coef[0]
         rows = len(period)
-        self.zero = chunk.zero[0][:-1].reshape(rows, 1)
-        self.period = period.reshape(rows, 1)
-        self.scale = self.period / (2 * np.pi)      # as Chunk's period / (2 pi) * (...), evaluated left to right
-        self.a = coef[..., 0].reshape(rows, 1, HARMONICS)
-        self.b = coef[..., 1].reshape(rows, 1, HARMONICS)
-        self.h = np.arange(1, HARMONICS + 1, dtype=float)   # exact: Chunk's integers, as its products cast them
+        zero, period = chunk.zero[0][:-1].reshape(rows, 1), period.reshape(rows, 1)
+        scale = period / (2 * np.pi)      # as Chunk's period / (2 pi) * (...), evaluated left to right
+        h = np.arange(1, HARMONICS + 1, dtype=float)   # exact: Chunk's integers, as its products cast them
+        self._per_row = (zero, scale, period)
+        self._per_harmonic = (coef[..., 0].reshape(rows, 1, HARMONICS), coef[..., 1].reshape(rows, 1, HARMONICS),
+                              np.broadcast_to(h, (rows, 1, HARMONICS)))
+        self._columns = 0
+        self._full: tuple = ()
 
-    def _harmonics(self, angle: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        ha = angle[..., None] * self.h
+    def _constants(self, columns: int) -> tuple:
+        """(zero, scale, period) (rows, columns) and (a, b, h) (rows, columns, HARMONICS)."""
+        if columns > self._columns:
+            rows = self._per_row[0].shape[0]
+            self._full = (tuple(np.ascontiguousarray(np.broadcast_to(v, (rows, columns))) for v in self._per_row)
+                          + tuple(np.ascontiguousarray(np.broadcast_to(v, (rows, columns, HARMONICS)))
+                                  for v in self._per_harmonic))
+            self._columns = columns
+        return self._full if columns == self._columns else tuple(v[:, :columns] for v in self._full)
+
+    def _harmonics(self, angle: np.ndarray, h: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        ha = angle[..., None] * h
         return np.sin(ha), np.cos(ha)
 
-    def _offsets(self, angle: np.ndarray, sin: np.ndarray, cos: np.ndarray) -> np.ndarray:
-        error = self.a * sin
-        error += self.b * (cos - 1)
-        return self.zero + self.scale * (angle + np.sum(error, -1))
+    @staticmethod
+    def _offsets(angle, sin, cos, zero, scale, a, b) -> np.ndarray:
+        error = a * sin
+        error += b * (cos - 1)
+        return zero + scale * (angle + np.sum(error, -1))
 
-    def _rates(self, sin: np.ndarray, cos: np.ndarray) -> np.ndarray:
-        slope = self.a * cos
-        slope -= self.b * sin
-        slope *= self.h
-        return 2 * np.pi / (self.period * (1 + np.sum(slope, -1)))
+    @staticmethod
+    def _rates(sin, cos, period, a, b, h) -> np.ndarray:
+        slope = a * cos
+        slope -= b * sin
+        slope *= h
+        return 2 * np.pi / (period * (1 + np.sum(slope, -1)))
 
     def time_of_angle(self, angle: np.ndarray) -> np.ndarray:
         """Offsets (ps) at which each row's revolution is at `angle` (rows, columns)."""
-        return self._offsets(angle, *self._harmonics(angle))
+        zero, scale, _, a, b, h = self._constants(angle.shape[1])
+        return self._offsets(angle, *self._harmonics(angle, h), zero, scale, a, b)
 
     def time_and_rate(self, angle: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """time_of_angle and d angle / dt (rad/ps) at `angle` (rows, columns)."""
-        sin, cos = self._harmonics(angle)
-        return self._offsets(angle, sin, cos), self._rates(sin, cos)
+        zero, scale, period, a, b, h = self._constants(angle.shape[1])
+        sin, cos = self._harmonics(angle, h)
+        return self._offsets(angle, sin, cos, zero, scale, a, b), self._rates(sin, cos, period, a, b, h)
 
 
 def _harmonic_terms(coef, angle):
