@@ -21,6 +21,7 @@ import numpy as np
 from protocol import broadcast
 
 from .config import BaseStationConfig, ImperfectionsConfig
+from .rows import Tiled
 
 HARMONICS = 4
 STREAM_BASE = 11
@@ -73,6 +74,7 @@ class ChunkBatch:
         self.K = len(chunks[0].period[0])
         self._both = None
         self._rows = None
+        self._origins = None
         first = chunks[0]
         if len(chunks) == 1:
             self.origin_rows = np.full(self.K, float(first.origin))
@@ -95,6 +97,12 @@ class ChunkBatch:
             self._both = Chunk(s.index, s.first, 0, (zero,), (np.concatenate(s.period),), (np.concatenate(s.coef),),
                                s.sync, s.bit)
         return self._both
+
+    def both_origins(self) -> Tiled:
+        """Each row's chunk origin (ps) for both_rotors' rows (R1's, then R2's), laid out for columns."""
+        if self._origins is None:
+            self._origins = Tiled(np.concatenate([self.origin_rows, self.origin_rows])[:, None], 1)
+        return self._origins
 
     def rotor_rows(self) -> RotorRows:
         """both_rotors' rotor 0 as RotorRows: its per-row constants made once for the batch's rounds."""
@@ -139,21 +147,13 @@ class RotorRows:
         zero, period = chunk.zero[0][:-1].reshape(rows, 1), period.reshape(rows, 1)
         scale = period / (2 * np.pi)      # as Chunk's period / (2 pi) * (...), evaluated left to right
         h = np.arange(1, HARMONICS + 1, dtype=float)   # exact: Chunk's integers, as its products cast them
-        self._per_row = (zero, scale, period)
-        self._per_harmonic = (coef[..., 0].reshape(rows, 1, HARMONICS), coef[..., 1].reshape(rows, 1, HARMONICS),
-                              np.broadcast_to(h, (rows, 1, HARMONICS)))
-        self._columns = 0
-        self._full: tuple = ()
+        self._tiled = tuple(Tiled(v, 1) for v in (
+            zero, scale, period, coef[..., 0].reshape(rows, 1, HARMONICS), coef[..., 1].reshape(rows, 1, HARMONICS),
+            h.reshape(1, 1, HARMONICS).repeat(rows, axis=0)))
 
     def _constants(self, columns: int) -> tuple:
         """(zero, scale, period) (rows, columns) and (a, b, h) (rows, columns, HARMONICS)."""
-        if columns > self._columns:
-            rows = self._per_row[0].shape[0]
-            self._full = (tuple(np.ascontiguousarray(np.broadcast_to(v, (rows, columns))) for v in self._per_row)
-                          + tuple(np.ascontiguousarray(np.broadcast_to(v, (rows, columns, HARMONICS)))
-                                  for v in self._per_harmonic))
-            self._columns = columns
-        return self._full if columns == self._columns else tuple(v[:, :columns] for v in self._full)
+        return tuple(v(columns) for v in self._tiled)
 
     def _harmonics(self, angle: np.ndarray, h: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         ha = angle[..., None] * h

@@ -4,6 +4,7 @@ from __future__ import annotations
 import numpy as np
 
 from . import trajectory_config as cfg
+from .rows import Tiled
 
 
 def quat_to_matrix(q: np.ndarray) -> np.ndarray:
@@ -113,10 +114,12 @@ class CircleTrajectory(_FixedOrFacing):
         self.u /= np.linalg.norm(self.u)
         self.v = np.cross(axis, self.u)
         self.c, self.radius, self.omega, self.phase = np.array(c.center_m), c.radius_m, 2 * np.pi / c.period_s, c.phase_rad
+        self._rows = tuple(Tiled(v[None, :], 0) for v in (self.c, self.u, self.v))   # (M, 3) per call's times
 
     def positions(self, t):
         a = self.omega * t + self.phase
-        return self.c + self.radius * (np.cos(a)[:, None] * self.u + np.sin(a)[:, None] * self.v)
+        c, u, v = (rows(len(t)) for rows in self._rows)
+        return c + self.radius * (np.cos(a)[:, None] * u + np.sin(a)[:, None] * v)
 
 
 class LissajousTrajectory(_FixedOrFacing):
@@ -124,9 +127,17 @@ class LissajousTrajectory(_FixedOrFacing):
         super().__init__(c.orientation)
         self.c, self.a = np.array(c.center_m), np.array(c.amplitude_m)
         self.w, self.ph = 2 * np.pi * np.array(c.frequency_hz), np.array(c.phase_rad)
+        self._rows = tuple(Tiled(v[None, :], 0) for v in (self.c, self.a, self.w, self.ph))   # (M, 3) per call's times
 
     def positions(self, t):
-        return self.c + self.a * np.sin(t[:, None] * self.w + self.ph)
+        # c + a sin(t w + ph), its products and sums between arrays of one shape (the same bits)
+        c, a, w, ph = (rows(len(t)) for rows in self._rows)
+        x = t[:, None] * w
+        x += ph
+        np.sin(x, out=x)
+        x *= a
+        x += c
+        return x
 
 
 class WaypointTrajectory(Trajectory):

@@ -41,6 +41,7 @@ from protocol import sync_code as sync
 from . import frontend, optics, trajectory
 from .config import BaseStationConfig, ImperfectionsConfig, Sharing, WorldConfig
 from .edges import Edge
+from .rows import Tiled
 from .timeline import ChunkBatch, LockedTimeline, Timeline
 
 REVS_PER_CHUNK = 64
@@ -141,12 +142,13 @@ class _Object:
 
 @dataclass(frozen=True, slots=True)
 class _RotorPairRows:
-    """Both rotors' constants per row (R1's rows, then R2's): axis points in the station's frame (2 n,
-    1, 3) and the room's, and the cosines of the fans' tilts (2 n, 1)."""
+    """Both rotors' constants per row (R1's rows, then R2's), each laid out for a number of sensor
+    columns: axis points in the station's frame (2 n, columns, 3), the room's (2 n, 1, 3), and the
+    cosines of the fans' tilts (2 n, columns)."""
 
-    center: np.ndarray
+    center: Tiled
     center_room: np.ndarray
-    cos_tilt: np.ndarray
+    cos_tilt: Tiled
 
 
 def _per_row(values, n: int) -> np.ndarray:
@@ -172,8 +174,8 @@ class _Station:
         rows = self._rows.get(n)
         if rows is None:
             rows = self._rows[n] = _RotorPairRows(
-                _per_row(self._centers, n), _per_row([self.to_room(c) for c in self._centers], n),
-                _per_row([np.cos(t) for t in self.tilts], n))   # each as a scalar cos, as one rotor alone
+                Tiled(_per_row(self._centers, n), 1), _per_row([self.to_room(c) for c in self._centers], n),
+                Tiled(_per_row([np.cos(t) for t in self.tilts], n), 1))   # each as a scalar cos, as one rotor alone
         return rows
 
     def to_station(self, v: np.ndarray, direction: bool = False) -> np.ndarray:
@@ -714,14 +716,14 @@ class World:
         n = B * K
         groups = 2 * B    # (rotor, chunk): K consecutive rows each
         both = batch.both_rotors()
-        center, tilts = st.rotor_pair_rows(n).center, st.tilts    # (2 n, 1, 3)
-        origin_rows = np.concatenate([batch.origin_rows, batch.origin_rows])[:, None]
+        center, tilts = st.rotor_pair_rows(n).center, st.tilts    # (2 n, columns, 3)
+        origin_rows = batch.both_origins()                        # (2 n, columns)
 
         def plane_angle(pos):
-            return optics.plane_angles((pos - center).reshape(2, n, -1, 3), tilts).reshape(2 * n, -1)
+            return optics.plane_angles((pos - center(pos.shape[1])).reshape(2, n, -1, 3), tilts).reshape(2 * n, -1)
 
         t_mid = both.zero[0][:-1] + both.period[0] / 2
-        t_mid_s = (origin_rows[:, 0] + t_mid) * 1e-12
+        t_mid_s = (origin_rows(1)[:, 0] + t_mid) * 1e-12
         angle = plane_angle(self._to_station_each(st, [obj.positions_at(t_mid_s) for obj in self.objects]))
         ok = np.ones(angle.shape, bool)
         # Fixed-point iteration a <- angle(q(t(a))); it contracts by r = (sensor's angular speed seen
@@ -744,7 +746,7 @@ class World:
         previous = step = None
         frozen = None   # (rotor and chunk, object) groups that have converged; None: none yet
         for _ in range(60):
-            t_s = (origin_rows + rotor_rows.time_of_angle(a)) * 1e-12
+            t_s = (origin_rows(a.shape[1]) + rotor_rows.time_of_angle(a)) * 1e-12
             parts = np.split(t_s, starts[1:], axis=1) if len(active) > 1 else [t_s]
             new = plane_angle(self._to_station_each(
                 st, [self.objects[k].positions_at_own_times(ts) for k, ts in zip(active, parts)]))
@@ -795,12 +797,13 @@ class World:
         t, rate = batch.rotor_rows().time_and_rate(angle)                  # (2 n, columns) ps offsets, rad/ps
         for half in (slice(0, n), slice(n, 2 * n)):   # time division: the laser is dark outside the station's turns
             ok[half] &= batch.lasers_on(t[half])
-        t_s = (np.concatenate([batch.origin_rows, batch.origin_rows])[:, None] + t) * 1e-12
+        columns = t.shape[1]
+        t_s = (batch.both_origins()(columns) + t) * 1e-12
         each = [obj.sensors_at_own_times(t_s[:, sl]) for obj, sl in zip(self.objects, self._slices)]
         pos_room = np.concatenate([e[0] for e in each], axis=1) if len(each) > 1 else each[0][0]
         pos = self._to_station_each(st, [e[0] for e in each])
         nrm = self._to_station_each(st, [e[1] for e in each], direction=True)
-        q = pos - pair.center
+        q = pos - pair.center(columns)
         r = np.linalg.norm(q, axis=-1)
         cos_inc = -np.sum(nrm * q, -1) / r
         along = optics.along_rays(angle.reshape(2, n, -1), q.reshape(2, n, -1, 3)).reshape(2 * n, -1)
@@ -816,7 +819,7 @@ class World:
         blocked = blocked[0] if len(blocked) == 1 else np.concatenate(blocked, axis=1)
         lit = ok & in_fan & (cos_inc >= self._cos_fov) & ~blocked & (u[0] >= imp.drop_probability)
         # How fast the fan's plane passes the (moving) sensor: ds/dt = -cos(tilt) (u . q) da/dt + n . v.
-        speed = pair.cos_tilt * along * rate                               # m/ps
+        speed = pair.cos_tilt(columns) * along * rate                              # m/ps
         moving = [k for k, obj in enumerate(self.objects) if not obj.trajectory.is_static]
         if moving:
             h = 1e-6  # a forward difference is plenty: n . v changes the width by < 1 %
