@@ -33,20 +33,31 @@ def rotvec_to_matrix(r: np.ndarray) -> np.ndarray:
 def face_base(p: np.ndarray) -> np.ndarray:
     """Orientations (M, 3, 3) turning object +z towards the base origin, object x as near base x as can be."""
     p = np.asarray(p, float)
-    z = -p / np.sqrt(np.einsum("...i,...i->...", p, p))[..., None]
-    # x = base x minus its z part; where z is (nearly) along base x, base y instead.
-    zx = z[..., 0]
-    near = np.abs(zx) > 0.999
-    x = -zx[..., None] * z
-    x[..., 0] += 1.0
-    if near.any():
-        x[near] = np.array([0.0, 1.0, 0.0]) - z[near, 1:2] * z[near]
-    x /= np.sqrt(np.einsum("...i,...i->...", x, x))[..., None]
-    # Columns x, y = z cross x, z written in place (two stacks of small arrays cost more than the maths).
+    # Component by component, each written straight into its column of the result (a broadcast over
+    # rows of three costs more than the arithmetic); the two sums of squares stay einsum's over
+    # (..., 3) arrays (a sum's rounding may follow its layout). The same operations, the same bits.
     out = np.empty(p.shape[:-1] + (3, 3))
-    out[..., 0] = x
-    out[..., 2] = z
-    z0, z1, z2, x0, x1, x2 = z[..., 0], z[..., 1], z[..., 2], x[..., 0], x[..., 1], x[..., 2]
+    z0, z1, z2 = out[..., 0, 2], out[..., 1, 2], out[..., 2, 2]
+    norm = np.sqrt(np.einsum("...i,...i->...", p, p))
+    minus_p = -p
+    for k, zk in enumerate((z0, z1, z2)):
+        np.divide(minus_p[..., k], norm, out=zk)
+    # x = base x minus its z part; where z is (nearly) along base x, base y instead.
+    near = np.abs(z0) > 0.999
+    x = np.empty(p.shape)
+    minus_z0 = -z0
+    np.multiply(minus_z0, z0, out=x[..., 0])
+    x[..., 0] += 1.0
+    np.multiply(minus_z0, z1, out=x[..., 1])
+    np.multiply(minus_z0, z2, out=x[..., 2])
+    if near.any():
+        z = out[..., 2]
+        x[near] = np.array([0.0, 1.0, 0.0]) - z[near, 1:2] * z[near]
+    norm = np.sqrt(np.einsum("...i,...i->...", x, x))
+    x0, x1, x2 = out[..., 0, 0], out[..., 1, 0], out[..., 2, 0]
+    for k, xk in enumerate((x0, x1, x2)):
+        np.divide(x[..., k], norm, out=xk)
+    # y = z cross x
     np.subtract(z1 * x2, z2 * x1, out=out[..., 0, 1])
     np.subtract(z2 * x0, z0 * x2, out=out[..., 1, 1])
     np.subtract(z0 * x1, z1 * x0, out=out[..., 2, 1])
