@@ -544,7 +544,7 @@ class World:
                     g0, r0 = len(gauss), len(rect)
                     if light is not None:
                         # One draw is the entries' (3, n) draws one after the other (a row-major fill).
-                        sizes = [3 * len(entry[0]) for entry in light.gauss] + [3 * len(entry[0]) for entry in light.rect]
+                        sizes = [3 * len(entry[0]) for entries in (light.gauss, light.rect) for entry in entries]
                         z, at = rng.standard_normal(sum(sizes)), 0
                         for entries, zs, n in ((light.gauss, gauss_z, 0), (light.rect, rect_z, len(light.gauss))):
                             for entry, size in zip(entries, sizes[n:]):
