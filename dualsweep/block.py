@@ -13,6 +13,7 @@ import time
 from dataclasses import dataclass, field
 from typing import NamedTuple, Sequence
 
+from emulator import CrossingTimes
 from host.link import Chunk, SerialLink
 from host.filter import PoseEstimate
 from host.pipeline import HostPipeline, PipelineStats, PoseOutput
@@ -20,16 +21,6 @@ from host.pipeline import HostPipeline, PipelineStats, PoseOutput
 from .chain import Chain
 from .ports import PtyPort
 from .rig import Rig
-
-
-class CrossingTime(NamedTuple):
-    """What scoring needs of a crossing (emulator.Crossing's names): a tuple, cheap to send between processes."""
-
-    time_ps: int
-    object_id: int
-    station: int
-    axis: int
-    sensor: int
 
 
 class FrameTimes(NamedTuple):
@@ -91,7 +82,7 @@ class ObjectStep:
 class BlockStep:
     """One step of a block: the world's crossings of its objects (ground truth), then each object's step."""
 
-    crossings: list                          # emulator.Crossing (or CrossingTime), time-ordered
+    crossings: CrossingTimes                 # the world's, time-ordered: columns, cheap to send between processes
     objects: list[ObjectStep]
     stats: list[PipelineStats] = field(default_factory=list)   # each object's host counters after the step
     devices: list[tuple[int, ...]] = field(default_factory=list)  # each pipeline's device ids so far
@@ -103,8 +94,8 @@ class ObjectBlock:
 
     def __init__(self, rig: Rig, object_ids: Sequence[int] | None = None, *, trace: bool = False,
                  keep_bytes: bool = False, pty: bool = False, compact: bool = False) -> None:
-        """``compact``: crossings and frame traces as CrossingTime and FrameTimes tuples (a block in a worker
-        process, whose steps are pickled), else the world's and boards' own objects."""
+        """``compact``: frame traces as FrameTimes tuples (a block in a worker process, whose steps are
+        pickled), else the boards' own objects."""
         ids = list(range(len(rig.world.objects)) if object_ids is None else object_ids)
         self.object_ids = ids
         self.trace = trace
@@ -151,10 +142,7 @@ class ObjectBlock:
                                      pack_outputs(outputs) if self.compact else outputs, times))
                 self._send(index, pipeline.outgoing(), arrival_ps)
             objects.append(ObjectStep(self.object_ids[index], trace, out))
-        crossings = step.crossings
-        if self.compact:
-            crossings = [CrossingTime(c.time_ps, c.object_id, c.station, c.axis, c.sensor) for c in crossings]
-        return BlockStep(crossings, objects, [p.stats for p in self.pipelines],
+        return BlockStep(step.crossings, objects, [p.stats for p in self.pipelines],
                          [tuple(p.devices) for p in self.pipelines], all(p.quiet for p in self.pipelines))
 
     def _send(self, index: int, data: bytes, time_ps: int) -> None:

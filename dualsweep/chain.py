@@ -25,7 +25,8 @@ class Step:
     until_ps: int
     edges: object      # the world's edges, time-ordered, every object: emulator.Edge objects for a chain
                        # without boards (what `dualsweep edges` writes), else emulator.EdgeColumns
-    crossings: list    # emulator.Crossing (ground truth) since the last step
+    crossings: object  # ground truth since the last step: emulator.Crossing objects for a chain without
+                       # boards (what `dualsweep edges` writes), else emulator.CrossingTimes (what scoring reads)
     packets: list      # per board: [(arrival ps at the host, bytes)]
 
 
@@ -70,7 +71,7 @@ class Chain:
         packets = [board.advance_columns(until_ps, t.tolist(), s.tolist(), r.tolist())
                    for board, (t, s, r) in zip(self.boards, parts)]
         self.now_ps = until_ps
-        return Step(until_ps, cols, self.world.take_crossings(), packets)
+        return Step(until_ps, cols, self.world.take_crossing_times(), packets)
 
     def write(self, index: int, time_ps: int, data: bytes) -> None:
         """Host-to-board bytes for board ``index``, sent at emulated ``time_ps``."""

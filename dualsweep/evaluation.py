@@ -211,19 +211,29 @@ class Evaluator:
         self._count_by_calibration = [0, 0]
 
     def add_crossings(self, crossings) -> None:
-        """Remember the true laser crossing times, for latency; those long past are forgotten."""
-        newest = None
-        for c in crossings:
-            self._crossings[(c.object_id, c.station, c.axis)].append(c.time_ps)
-            self._sensor_crossings[(c.object_id, c.station, c.axis, c.sensor)].append(c.time_ps)
-            newest = c.time_ps
+        """Remember the true laser crossing times (emulator.Crossing, time-ordered), for latency; those long
+        past are forgotten."""
+        self._add_crossings([c.time_ps for c in crossings], [c.object_id for c in crossings],
+                            [c.station for c in crossings], [c.axis for c in crossings], [c.sensor for c in crossings])
+
+    def add_crossing_times(self, crossings) -> None:
+        """add_crossings of emulator.CrossingTimes columns (what a run's step gives): the same state."""
+        self._add_crossings(crossings.time_ps.tolist(), crossings.object_id.tolist(), crossings.station.tolist(),
+                            crossings.axis.tolist(), crossings.sensor.tolist())
+
+    def _add_crossings(self, times: list, objects: list, stations: list, axes: list, sensors: list) -> None:
+        by_axis, by_sensor = self._crossings, self._sensor_crossings
+        for t, o, station, axis, sensor in zip(times, objects, stations, axes, sensors):
+            by_axis[(o, station, axis)].append(t)
+            by_sensor[(o, station, axis, sensor)].append(t)
+        newest = times[-1] if times else None
         if newest is not None and newest >= self._next_prune:
             # now and then, not every step: what is kept a little longer is never named either
             self._next_prune = newest + KEEP_PAST_PS // 100
             horizon = newest - KEEP_PAST_PS
-            for times in (*self._crossings.values(), *self._sensor_crossings.values()):
-                if times and times[0] < horizon:
-                    del times[:bisect.bisect_left(times, horizon)]
+            for kept in (*by_axis.values(), *by_sensor.values()):
+                if kept and kept[0] < horizon:
+                    del kept[:bisect.bisect_left(kept, horizon)]
 
     def add_frame_trace(self, index: int, records) -> None:
         """Remember board ``index``'s frame trace (firmware_model.board.FrameTrace), for the latency split; frames

@@ -7,14 +7,14 @@ wall clock and reported apart.
 """
 from __future__ import annotations
 
-import heapq
+import dataclasses
 import time
 from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
 
-from emulator import World
+from emulator import CrossingTimes, World
 from host.pipeline import HostPipeline, PipelineStats
 
 from .block import ObjectBlock, unpack_outputs
@@ -147,10 +147,13 @@ class RigRun:
         self.now_ps = until_ps
         evaluator = self.evaluator
         if len(blocks) == 1:
-            evaluator.add_crossings(blocks[0].crossings)
-        else:  # in the time order one world gives (objects apart, each block's are its own objects')
-            evaluator.add_crossings(list(heapq.merge(*(b.crossings for b in blocks),
-                                                     key=lambda c: (c.time_ps, c.object_id, c.sensor))))
+            evaluator.add_crossing_times(blocks[0].crossings)
+        else:  # in the order one world gives, (time, object, sensor): each block's are its own objects'
+            merged = {f.name: np.concatenate([getattr(b.crossings, f.name) for b in blocks])
+                      for f in dataclasses.fields(CrossingTimes)}
+            # stable: a block's own ties keep their order
+            order = np.lexsort((merged["sensor"], merged["object_id"], merged["time_ps"]))
+            evaluator.add_crossing_times(CrossingTimes(**{k: c[order] for k, c in merged.items()}))
         chunks = []    # (arrival ps, object index, HostChunk) of every object
         for block in blocks:
             for obj in block.objects:

@@ -1,6 +1,6 @@
 """The physical world: base station, optics, photodiode front ends, down to comparator edges."""
 from .config import WorldConfig
 from .edges import Edge
-from .world import Crossing, EdgeColumns, World
+from .world import Crossing, CrossingTimes, EdgeColumns, World
 
-__all__ = ["Crossing", "Edge", "EdgeColumns", "World", "WorldConfig"]
+__all__ = ["Crossing", "CrossingTimes", "Edge", "EdgeColumns", "World", "WorldConfig"]

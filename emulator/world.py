@@ -91,6 +91,21 @@ class EdgeColumns:
 
 
 _NO_EDGES = EdgeColumns(np.empty(0, np.int64), np.empty(0, np.int64), np.empty(0, np.int64), np.empty(0, bool))
+
+
+@dataclass(frozen=True)
+class CrossingTimes:
+    """Crossings as columns (n,), in `take_crossings`' order, with only what names one: row i is the crossing
+    of sensor[i] of object_id[i] by rotor axis[i] of station[i] at time_ps[i] (int64 each)."""
+
+    time_ps: np.ndarray
+    object_id: np.ndarray
+    station: np.ndarray
+    axis: np.ndarray
+    sensor: np.ndarray
+
+
+_NO_CROSSINGS = CrossingTimes(*(np.empty(0, np.int64) for _ in range(5)))
 _CROSSING_FIELDS = ("time_ps", "object_id", "sensor", "axis", "angle_rad", "position", "lit", "station")
 _CROSSING_ROWS = ("time", "object", "sensor", "axis", "angle", "position", "lit", "station")   # their columns
 
@@ -441,6 +456,21 @@ class World:
         self._collect_crossings()
         taken, self._taken = self._taken, []
         return taken
+
+    def take_crossing_times(self) -> CrossingTimes:
+        """`take_crossings` as columns of their times and names only, without a Crossing object each (a
+        run's scoring needs no more)."""
+        rows = self._crossings.pop_before(self._until)
+        columns = [] if rows is None else [dict(zip(_CROSSING_ROWS, rows))[k]
+                                           for k in ("time", "object", "station", "axis", "sensor")]
+        if self._taken:     # collected as objects by `crossings`, not yet taken: they come first
+            taken, self._taken = self._taken, []
+            earlier = [np.array([getattr(c, k) for c in taken], np.int64)
+                       for k in ("time_ps", "object_id", "station", "axis", "sensor")]
+            columns = [np.concatenate(pair) for pair in zip(earlier, columns)] if columns else earlier
+        if not columns:
+            return _NO_CROSSINGS
+        return CrossingTimes(*(c.astype(np.int64, copy=False) for c in columns))
 
     # ------------------------------------------------------------------------------- processes
 
