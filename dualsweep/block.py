@@ -137,7 +137,7 @@ class ObjectBlock:
                 outputs = pipeline.feed(data, arrival_ps * 1e-12)
                 host_s = time.perf_counter() - start
                 times = [board.tick_to_ps(int(round(o.estimate.time_s * pipeline.devices[o.object_id].tick_hz)))
-                         for o in outputs]
+                         for o in outputs] if outputs else []
                 out.append(HostChunk(arrival_ps, data if self.keep_bytes else None, host_s,
                                      pack_outputs(outputs) if self.compact else outputs, times))
                 self._send(index, pipeline.outgoing(), arrival_ps)

@@ -68,7 +68,7 @@ class Chain:
             order = np.argsort(slots, kind="stable")
             cuts = np.cumsum(np.bincount(slots, minlength=len(self.boards)))[:-1]
             parts = zip(*(np.split(column[order], cuts) for column in (cols.time_ps, cols.sensor, cols.rising)))
-        packets = [board.advance_columns(until_ps, t.tolist(), s.tolist(), r.tolist())
+        packets = [board.advance_arrays(until_ps, t, s, r)
                    for board, (t, s, r) in zip(self.boards, parts)]
         self.now_ps = until_ps
         return Step(until_ps, cols, self.world.take_crossing_times(), packets)

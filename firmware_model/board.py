@@ -159,7 +159,7 @@ class Board:
                 bad = next(s for s in sensors if not 0 <= s < self.sensor_count)
                 raise ValueError(f"edge of sensor {bad}: this board has {self.sensor_count} sensors")
         if self.engine is not None:
-            return self._advance_native(until_ps, times_ps, sensors, rising)
+            return self._advance_native(until_ps, times_ps, [s * 2 + (1 if r else 0) for s, r in zip(sensors, rising)])
         crystal, chip = self.crystal, self.chip
         if times_ps:
             # sampled at the next PCLK edge
@@ -184,10 +184,27 @@ class Board:
             self._trace_delivered(packets)
         return packets
 
-    def _advance_native(self, until_ps: int, times_ps: list[int], sensors: list[int],
-                        rising: list[bool]) -> list[tuple[int, bytes]]:
-        """advance() in the native engine: chip, UART line, bridge and trace in one call."""
-        codes = [s * 2 + (1 if r else 0) for s, r in zip(sensors, rising)]  # sensor and level in one word
+    def advance_arrays(self, until_ps: int, times_ps: np.ndarray, sensors: np.ndarray,
+                       rising: np.ndarray) -> list[tuple[int, bytes]]:
+        """advance_columns() with the columns as numpy arrays (int64 ps, int sensors, bool levels), as a world's
+        EdgeColumns holds them: the checks and the hand-over to the native engine without a list each."""
+        n = len(times_ps)
+        if self.engine is None or not n:
+            return self.advance_columns(until_ps, times_ps.tolist(), sensors.tolist(), rising.tolist())
+        if until_ps < self.now_ps:
+            raise ValueError(f"advance(until_ps={until_ps}): time only moves forward (now {self.now_ps})")
+        times_ps = np.ascontiguousarray(times_ps, np.int64)
+        if not (self.now_ps <= times_ps[0] and times_ps[-1] < until_ps and (times_ps[1:] >= times_ps[:-1]).all()):
+            self._bad_time(times_ps.tolist(), until_ps)
+        if not (0 <= sensors.min() and sensors.max() < self.sensor_count):
+            bad = next(s for s in sensors.tolist() if not 0 <= s < self.sensor_count)
+            raise ValueError(f"edge of sensor {bad}: this board has {self.sensor_count} sensors")
+        codes = (sensors * 2 + rising).astype(np.int32)    # sensor and level in one word
+        return self._advance_native(until_ps, times_ps, codes)
+
+    def _advance_native(self, until_ps: int, times_ps, codes) -> list[tuple[int, bytes]]:
+        """advance() in the native engine: chip, UART line, bridge and trace in one call; ``codes``: each
+        edge's sensor * 2 + level (lists, or int64 and int32 arrays)."""
         packets, done = self.engine.advance(times_ps, codes, until_ps)
         self.now_ps = until_ps
         if self._done is not None and done:

@@ -337,6 +337,8 @@ class HostPipeline:
 
     def outgoing(self) -> bytes:
         """Command bytes the pipeline wants sent to the board (GetInfo for boards that sent none); clears them."""
+        if not self._outgoing:  # asked after every feed: nothing to send, the usual answer, costs no copy
+            return b""
         data, self._outgoing = bytes(self._outgoing), bytearray()
         return data
 

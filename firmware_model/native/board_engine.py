@@ -12,6 +12,8 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
+import numpy as np
+
 from protocol import MessageType, StreamMode
 
 from ..config import BoardConfig
@@ -87,8 +89,11 @@ class BoardEngine:
             self._add_segments(until_ps)
         n = len(codes)
         if n:
-            done = lib.engine_advance(self._e, n, ffi.new("int64_t[]", times_ps), ffi.new("int32_t[]", codes),
-                                      until_ps)
+            if isinstance(codes, np.ndarray):   # (Board.advance_arrays: int64 and int32, contiguous)
+                times_c, codes_c = ffi.from_buffer("int64_t[]", times_ps), ffi.from_buffer("int32_t[]", codes)
+            else:
+                times_c, codes_c = ffi.new("int64_t[]", times_ps), ffi.new("int32_t[]", codes)
+            done = lib.engine_advance(self._e, n, times_c, codes_c, until_ps)
         else:
             done = lib.engine_advance(self._e, 0, ffi.NULL, ffi.NULL, until_ps)
         if done:
