@@ -27,7 +27,7 @@ def _recorded_run(preset: str, objects: int, duration_s: float):
         rig = with_object_count(rig, objects)
     run = RigRun(rig, RunOptions(duration_s=duration_s))
     calls = []
-    for name in ("add_crossings", "add_frame_trace", "add_pose"):
+    for name in ("add_crossing_times", "add_frame_trace", "add_pose"):
         method = getattr(run.evaluator, name)
         setattr(run.evaluator, name, lambda *a, _m=method, _n=name: (calls.append((_n, a)), _m(*a))[1])
     run.run()
