@@ -13,6 +13,7 @@ board's are read-only views of the counters and registers).
 """
 from __future__ import annotations
 
+import dataclasses
 import os
 from collections import deque
 from dataclasses import dataclass
@@ -64,6 +65,16 @@ class FrameTrace:
     first_byte_start_ps: int     # start bit of its first byte on the UART line
     last_byte_end_ps: int        # stop bit of its last byte on the UART line
     delivered_ps: int            # the USB packet holding its last byte reached the host
+
+
+_FRAME_FIELDS = tuple(f.name for f in dataclasses.fields(FrameTrace))
+
+
+def _frame_trace(values: tuple) -> FrameTrace:
+    """FrameTrace(*values) without the frozen __init__'s setattr per field (one is made per frame sent)."""
+    trace = object.__new__(FrameTrace)
+    trace.__dict__.update(zip(_FRAME_FIELDS, values))
+    return trace
 
 
 class Board:
@@ -209,7 +220,7 @@ class Board:
         self.now_ps = until_ps
         if self._done is not None and done:
             tick_ps = self.tick_to_ps
-            self._done += [FrameTrace(seq, kind, tick_ps(end) if end >= 0 else None, *rest)
+            self._done += [_frame_trace((seq, kind, tick_ps(end) if end >= 0 else None, *rest))
                            for seq, kind, end, *rest in done]
         return packets
 

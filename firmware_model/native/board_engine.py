@@ -30,6 +30,7 @@ else:
     IMPORT_ERROR = None
 
 MAX_STATIONS = 4
+_MESSAGE_TYPES = {int(t): t for t in MessageType}   # a frame's type word as its enum, without Enum's call per frame
 MAX_PS = 1 << 62               # int64 ps in C, with room for the UART's bytes after the last advance
 # the UART's bytes reach the bridge after the advance that sent them: at most 17 byte times (16 in the FIFO,
 # one in the shift register), 142 ms at 1200 baud
@@ -113,7 +114,7 @@ class BoardEngine:
         if out.dones:
             w = ffi.unpack(out.done, 8 * out.dones)
             for i in range(0, len(w), 8):
-                frames.append((w[i], MessageType(w[i + 1]), *w[i + 2:i + 7]))
+                frames.append((w[i], _MESSAGE_TYPES[w[i + 1]], *w[i + 2:i + 7]))
         return packets, frames
 
     def _add_segments(self, until_ps: int) -> None:
