@@ -167,7 +167,11 @@ class _Batch:
         self.evaluator = evaluator
         self.records: list[PoseRecord] = []
         self.times_ps: list[int] = []
-        self.rotations: list[np.ndarray] = []   # estimated R (3, 3)
+        # the estimates' R and p, row by row (a batch is scored when it holds FLUSH_POSES per object): copies,
+        # as the host may reuse its arrays, written into place rather than gathered from arrays at scoring
+        size = FLUSH_POSES * evaluator.object_count
+        self.rotations = np.empty((size, 3, 3))
+        self.positions = np.empty((size, 3))
         self.done = False
 
     def score(self) -> None:
@@ -263,9 +267,11 @@ class Evaluator:
             calibrated=bool(output.calibrated), station=output.station, stations=tuple(output.stations),
             sensor=sensor, _batch=self._batch)
         batch = self._batch
+        k = len(batch.records)
+        batch.rotations[k] = est.rotation
+        batch.positions[k] = est.position
         batch.records.append(record)
         batch.times_ps.append(t_ps)
-        batch.rotations.append(np.array(est.rotation, float))  # a copy: the host may reuse its array
         if self.records is not None:
             self.records.append(record)
         self.plot_sample.add(record)
@@ -351,13 +357,12 @@ class Evaluator:
             p_list = p_true.tolist()
             errors = [_norm3([a - b for a, b in zip(r.position, p)]) for r, p in zip(records, p_list)]
             ranges = [_norm3([a - b for a, b in zip(p, st.tolist())]) for p, st in zip(p_list, stations)]
-            angles = [rotation_angle(R, Rt) for R, Rt in zip(batch.rotations, rot_true)]
+            angles = [rotation_angle(R, Rt) for R, Rt in zip(batch.rotations[:n], rot_true)]
             quats = [quaternion_of(R).tolist() for R in rot_true.reshape(n, 9).tolist()]
         else:
-            p_est = np.array([r.position for r in records])
-            errors = _norms(p_est - p_true).tolist()
+            errors = _norms(batch.positions[:n] - p_true).tolist()
             ranges = _norms(p_true - np.array(stations)).tolist()
-            angles = _rotation_angles(np.array(batch.rotations), rot_true)
+            angles = _rotation_angles(batch.rotations[:n], rot_true)
             quats = _quaternions(rot_true).tolist()
         for record, q, p, err, angle, rng in zip(records, quats, p_true.tolist(), errors, angles, ranges):
             d = record.__dict__

@@ -849,6 +849,9 @@ class PoseTracker:
         if len(hyps) == 1:
             ptrs[0] = hyps[0].ptr
             return ptrs
+        if len(hyps) == 2:  # a pose and its twin: the next most common
+            ptrs[0], ptrs[1] = hyps[0].ptr, hyps[1].ptr
+            return ptrs
         if len(hyps) > len(ptrs):
             ptrs = self._hyp_ptrs = self._native.ffi.new("double *[]", 2 * len(hyps))
         for k, h in enumerate(hyps):
