@@ -167,7 +167,11 @@ class _Batch:
         self.evaluator = evaluator
         self.records: list[PoseRecord] = []
         self.times_ps: list[int] = []
-        self.rotations: list[np.ndarray] = []   # estimated R (3, 3)
+        # the estimates' R and p, row by row (a batch is scored when it holds FLUSH_POSES per object): copies,
+        # as the host may reuse its arrays, written into place rather than gathered from arrays at scoring
+        size = FLUSH_POSES * evaluator.object_count
+        self.rotations = np.empty((size, 3, 3))
+        self.positions = np.empty((size, 3))
         self.done = False
 
     def score(self) -> None:
@@ -211,19 +215,29 @@ class Evaluator:
         self._count_by_calibration = [0, 0]
 
     def add_crossings(self, crossings) -> None:
-        """Remember the true laser crossing times, for latency; those long past are forgotten."""
-        newest = None
-        for c in crossings:
-            self._crossings[(c.object_id, c.station, c.axis)].append(c.time_ps)
-            self._sensor_crossings[(c.object_id, c.station, c.axis, c.sensor)].append(c.time_ps)
-            newest = c.time_ps
+        """Remember the true laser crossing times (emulator.Crossing, time-ordered), for latency; those long
+        past are forgotten."""
+        self._add_crossings([c.time_ps for c in crossings], [c.object_id for c in crossings],
+                            [c.station for c in crossings], [c.axis for c in crossings], [c.sensor for c in crossings])
+
+    def add_crossing_times(self, crossings) -> None:
+        """add_crossings of emulator.CrossingTimes columns (what a run's step gives): the same state."""
+        self._add_crossings(crossings.time_ps.tolist(), crossings.object_id.tolist(), crossings.station.tolist(),
+                            crossings.axis.tolist(), crossings.sensor.tolist())
+
+    def _add_crossings(self, times: list, objects: list, stations: list, axes: list, sensors: list) -> None:
+        by_axis, by_sensor = self._crossings, self._sensor_crossings
+        for t, o, station, axis, sensor in zip(times, objects, stations, axes, sensors):
+            by_axis[(o, station, axis)].append(t)
+            by_sensor[(o, station, axis, sensor)].append(t)
+        newest = times[-1] if times else None
         if newest is not None and newest >= self._next_prune:
             # now and then, not every step: what is kept a little longer is never named either
             self._next_prune = newest + KEEP_PAST_PS // 100
             horizon = newest - KEEP_PAST_PS
-            for times in (*self._crossings.values(), *self._sensor_crossings.values()):
-                if times and times[0] < horizon:
-                    del times[:bisect.bisect_left(times, horizon)]
+            for kept in (*by_axis.values(), *by_sensor.values()):
+                if kept and kept[0] < horizon:
+                    del kept[:bisect.bisect_left(kept, horizon)]
 
     def add_frame_trace(self, index: int, records) -> None:
         """Remember board ``index``'s frame trace (firmware_model.board.FrameTrace), for the latency split; frames
@@ -253,9 +267,11 @@ class Evaluator:
             calibrated=bool(output.calibrated), station=output.station, stations=tuple(output.stations),
             sensor=sensor, _batch=self._batch)
         batch = self._batch
+        k = len(batch.records)
+        batch.rotations[k] = est.rotation
+        batch.positions[k] = est.position
         batch.records.append(record)
         batch.times_ps.append(t_ps)
-        batch.rotations.append(np.array(est.rotation, float))  # a copy: the host may reuse its array
         if self.records is not None:
             self.records.append(record)
         self.plot_sample.add(record)
@@ -341,13 +357,12 @@ class Evaluator:
             p_list = p_true.tolist()
             errors = [_norm3([a - b for a, b in zip(r.position, p)]) for r, p in zip(records, p_list)]
             ranges = [_norm3([a - b for a, b in zip(p, st.tolist())]) for p, st in zip(p_list, stations)]
-            angles = [rotation_angle(R, Rt) for R, Rt in zip(batch.rotations, rot_true)]
+            angles = [rotation_angle(R, Rt) for R, Rt in zip(batch.rotations[:n], rot_true)]
             quats = [quaternion_of(R).tolist() for R in rot_true.reshape(n, 9).tolist()]
         else:
-            p_est = np.array([r.position for r in records])
-            errors = _norms(p_est - p_true).tolist()
+            errors = _norms(batch.positions[:n] - p_true).tolist()
             ranges = _norms(p_true - np.array(stations)).tolist()
-            angles = _rotation_angles(np.array(batch.rotations), rot_true)
+            angles = _rotation_angles(batch.rotations[:n], rot_true)
             quats = _quaternions(rot_true).tolist()
         for record, q, p, err, angle, rng in zip(records, quats, p_true.tolist(), errors, angles, ranges):
             d = record.__dict__
