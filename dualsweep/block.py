@@ -93,15 +93,16 @@ class ObjectBlock:
     """Objects ``object_ids`` of ``rig``: their world, boards and host pipelines, in this process."""
 
     def __init__(self, rig: Rig, object_ids: Sequence[int] | None = None, *, trace: bool = False,
-                 keep_bytes: bool = False, pty: bool = False, compact: bool = False) -> None:
+                 keep_bytes: bool = False, pty: bool = False, compact: bool = False,
+                 horizon_ps: int | None = None) -> None:
         """``compact``: frame traces as FrameTimes tuples (a block in a worker process, whose steps are
-        pickled), else the boards' own objects."""
+        pickled), else the boards' own objects. ``horizon_ps``: the run's end, if known (emulator.World)."""
         ids = list(range(len(rig.world.objects)) if object_ids is None else object_ids)
         self.object_ids = ids
         self.trace = trace
         self.keep_bytes = keep_bytes
         self.compact = compact
-        self.chain = Chain.for_rig(rig, trace=trace, object_ids=object_ids)
+        self.chain = Chain.for_rig(rig, trace=trace, object_ids=object_ids, horizon_ps=horizon_ps)
         self.world, self.boards = self.chain.world, self.chain.boards
         # The host gets the rig's host section and the object's constellation (what a user tells
         # `dualsweep track`); everything else, the base station's calibration too, only as bytes.

@@ -43,13 +43,14 @@ class Chain:
         self._slot_of[ids] = np.arange(len(ids))
 
     @classmethod
-    def for_rig(cls, rig, board_config=None, *, trace: bool = False, object_ids=None) -> Chain:
+    def for_rig(cls, rig, board_config=None, *, trace: bool = False, object_ids=None,
+                horizon_ps: int | None = None) -> Chain:
         """A rig's world and one board per object (``board_config`` instead of the rig's ``[board]``;
-        ``object_ids``: only those objects, default all)."""
+        ``object_ids``: only those objects, default all; ``horizon_ps``: the run's end if known, see World)."""
         config = rig.world
         if object_ids is not None:  # those objects, keeping their ids: their light is the whole world's
             config = dataclasses.replace(config, objects=tuple(config.objects[i] for i in object_ids))
-        world = World(config, rig.seed, object_ids=object_ids)
+        world = World(config, rig.seed, object_ids=object_ids, horizon_ps=horizon_ps)
         return cls(world, [Board(board_config or rig.board, sensor_count=o.constellation.size, device_id=o.object_id,
                                  seed=rig.seed, nominal_rotor_hz=rig.world.rotor_rate_hz, trace=trace)
                            for o in world.objects])

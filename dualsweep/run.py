@@ -8,6 +8,7 @@ wall clock and reported apart.
 from __future__ import annotations
 
 import dataclasses
+import math
 import time
 from dataclasses import dataclass
 from typing import Callable
@@ -82,12 +83,16 @@ class RigRun:
         self._workers: ProcessBlocks | None = None
         self._asked: int | None = None   # the step the workers were asked for ahead, not yet taken
         self._quiet = False              # every host quiet after the last step (BlockStep.quiet)
+        # Unpaced, the world may make the light up to the run's end in as few batches as it can (the same
+        # light); paced, its batches stay small, as a batch's cost is the step's lag
+        horizon = (int(round(options.duration_s * 1e12)) if math.isfinite(options.duration_s)
+                   and not (options.realtime or options.pty) else None)
         if workers > 1 and len(rig.world.objects) > 1:
             # every block's bytes come back only if someone listens to them: they are most of a step's data
-            self._workers = ProcessBlocks(rig, workers, trace=self._traced, keep_bytes=True)
+            self._workers = ProcessBlocks(rig, workers, trace=self._traced, keep_bytes=True, horizon_ps=horizon)
             self.world = World(rig.world, rig.seed)  # the truth, for scoring only: never advanced
         else:
-            self._block = ObjectBlock(rig, trace=self._traced, keep_bytes=True, pty=options.pty)
+            self._block = ObjectBlock(rig, trace=self._traced, keep_bytes=True, pty=options.pty, horizon_ps=horizon)
             self.world = self._block.world
         self._stats: list = [PipelineStats() for _ in rig.world.objects]
         self._devices: list = [() for _ in rig.world.objects]

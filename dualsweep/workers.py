@@ -32,13 +32,13 @@ def split(count: int, workers: int) -> list[range]:
     return runs
 
 
-def _serve(conn, rig: Rig, object_ids: Sequence[int], trace: bool, keep_bytes: bool) -> None:
+def _serve(conn, rig: Rig, object_ids: Sequence[int], trace: bool, keep_bytes: bool, horizon_ps: int | None) -> None:
     """A worker's loop: build the block, then answer each request until told to close."""
     # Ctrl-C reaches the whole process group: the run decides when to stop (it finishes its step and
     # writes its summary), so a worker must not die under it
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     try:
-        block = ObjectBlock(rig, object_ids, trace=trace, keep_bytes=keep_bytes, compact=True)
+        block = ObjectBlock(rig, object_ids, trace=trace, keep_bytes=keep_bytes, compact=True, horizon_ps=horizon_ps)
         conn.send(None)
         while True:
             kind, arg = conn.recv()
@@ -73,7 +73,8 @@ class WorkerError(RuntimeError):
 class ProcessBlocks:
     """``workers`` worker processes, each with a contiguous block of the rig's objects."""
 
-    def __init__(self, rig: Rig, workers: int, *, trace: bool = False, keep_bytes: bool = False) -> None:
+    def __init__(self, rig: Rig, workers: int, *, trace: bool = False, keep_bytes: bool = False,
+                 horizon_ps: int | None = None) -> None:
         # fork where there is one: a child starts in milliseconds with the rig already in memory, and runs
         # from any main program (spawn re-imports the main module, which a script read from stdin lacks).
         # The child never touches what other threads of the run hold (outputs, the view): only its block.
@@ -83,7 +84,7 @@ class ProcessBlocks:
         try:
             for ids in self.blocks:
                 mine, theirs = ctx.Pipe()
-                proc = ctx.Process(target=_serve, args=(theirs, rig, list(ids), trace, keep_bytes), daemon=True,
+                proc = ctx.Process(target=_serve, args=(theirs, rig, list(ids), trace, keep_bytes, horizon_ps), daemon=True,
                                    name=f"dualsweep objects {ids.start}..{ids.stop - 1}")
                 proc.start()
                 theirs.close()

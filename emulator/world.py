@@ -354,12 +354,18 @@ class _Light:
 class World:
     """The emulated world of 1..4 base stations and their tracked objects (see module docstring)."""
 
-    def __init__(self, config: WorldConfig, seed: int, object_ids: Sequence[int] | None = None):
+    def __init__(self, config: WorldConfig, seed: int, object_ids: Sequence[int] | None = None,
+                 horizon_ps: int | None = None):
         """`object_ids`: each of config.objects' id (default 0, 1, ...). A world of a sub-list of a rig's
         objects with their ids in the full list gives those objects' edges and crossings exactly as the
         full world does (every random stream is the object's and sensor's own), so objects can be
-        spread over processes."""
+        spread over processes. `horizon_ps`: how far the world will be advanced, if known (an unpaced
+        run's end): the light up to it is then made in as few batches of chunks as the batch size allows;
+        the edges and crossings are the same, and it may still be advanced further."""
+        if horizon_ps is not None and horizon_ps < 0:
+            raise ValueError(f"horizon_ps = {horizon_ps}: allowed None or a time >= 0 ps")
         self.config, self.seed = config, seed
+        self._horizon_ps = horizon_ps
         object_ids = _check_object_ids(object_ids, len(config.objects))
         self.env = simpy.Environment()
         self.stations = self._build_stations(config, seed)
@@ -522,9 +528,17 @@ class World:
             yield self.env.timeout(0)
 
     def _batch_size(self, c: int) -> int:
-        """How many chunks from chunk c every producer makes at once: chunks 0, 1-2, 3-6, ... (doubling
-        up to the most: a short run pays for little light it never reaches), the same for all producers."""
-        return min(self._batch_max, c + 1)
+        """How many chunks from chunk c every producer makes at once, the same for all producers: with a
+        horizon, every chunk the world will reach by it (by its nominal timing: this only groups the work,
+        and a chunk made later comes in a batch of its own); without, chunks 0, 1-2, 3-6, ... (doubling, so
+        a short run pays for little light it never reaches); at most the batch's limit either way."""
+        if self._horizon_ps is None:
+            return min(self._batch_max, c + 1)
+        # chunk k is made _ahead_ps before its origin (_producer_schedule): those made before the horizon
+        chunk_ps = REVS_PER_CHUNK * self.rotor_period_ps
+        first_ps = round(self.timeline.bs.first_sync_s * 1e12)
+        reached = -(-(self._horizon_ps + self._ahead_ps - first_ps) // chunk_ps)   # chunks with origin - ahead < horizon
+        return max(1, min(self._batch_max, reached - c))
 
     def _batch(self, st: _Station, c: int) -> ChunkBatch:
         return ChunkBatch([st.timeline.chunk(c + j) for j in range(self._batch_size(c))])
