@@ -321,7 +321,10 @@ def normal_equations(R, p, obs, model: PlaneModel):
 
 
 def _normal_equations_calibrated(R, p, obs, model: PlaneModel):
-    # With offsets and tilt every row has all six entries: a 7×7 product of [J r] is cheapest.
+    # With offsets and tilt every row has all six entries. The 28 lower-triangle sums of the 7×7
+    # [J r]ᵀ[J r] are accumulated row by row in floats, each over the residual rows in order (as
+    # the ideal branch): a BLAS product's summation order depends on the CPU's kernel, so its last
+    # bits would not be the same on every machine, and host/native/solver.c could not match them.
     r00, r01, r02, r10, r11, r12, r20, r21, r22 = R
     px, py, pz = p
     (o0x, o0y, o0z), (o1x, o1y, o1z) = model.o0, model.o1
@@ -336,17 +339,48 @@ def _normal_equations_calibrated(R, p, obs, model: PlaneModel):
             ang, j0, j1, j2 = angle_gradient(X - o0x, Y - o0y, Z - o0z, t0)
             if model.g0 is not None:
                 ang, j0, j1, j2 = gib(ang, j0, j1, j2, model.g0)
-            rows += (j0, j1, j2, uy * j2 - uz * j1, uz * j0 - ux * j2, ux * j1 - uy * j0,
-                     wrap(a - ang - ph0))
+            rows.append((j0, j1, j2, uy * j2 - uz * j1, uz * j0 - ux * j2, ux * j1 - uy * j0,
+                         wrap(a - ang - ph0)))
         if e is not None:
             ang, j2, j1, j0 = angle_gradient(Z - o1z, Y - o1y, X - o1x, t1)
             if model.g1 is not None:
                 ang, j2, j1, j0 = gib(ang, j2, j1, j0, model.g1)
-            rows += (j0, j1, j2, uy * j2 - uz * j1, uz * j0 - ux * j2, ux * j1 - uy * j0,
-                     wrap(e - ang - ph1))
-    A = np.array(rows).reshape(-1, 7)
-    N = A.T @ A
-    return tuple(N[_TRIL].tolist()), tuple(N[6, :6].tolist()), float(N[6, 6]), len(A)
+            rows.append((j0, j1, j2, uy * j2 - uz * j1, uz * j0 - ux * j2, ux * j1 - uy * j0,
+                         wrap(e - ang - ph1)))
+    h00 = h10 = h11 = h20 = h21 = h22 = h30 = h31 = h32 = h33 = 0.0
+    h40 = h41 = h42 = h43 = h44 = h50 = h51 = h52 = h53 = h54 = h55 = 0.0
+    b0 = b1 = b2 = b3 = b4 = b5 = c = 0.0
+    for j0, j1, j2, j3, j4, j5, d in rows:
+        h00 += j0 * j0
+        h10 += j1 * j0
+        h11 += j1 * j1
+        h20 += j2 * j0
+        h21 += j2 * j1
+        h22 += j2 * j2
+        h30 += j3 * j0
+        h31 += j3 * j1
+        h32 += j3 * j2
+        h33 += j3 * j3
+        h40 += j4 * j0
+        h41 += j4 * j1
+        h42 += j4 * j2
+        h43 += j4 * j3
+        h44 += j4 * j4
+        h50 += j5 * j0
+        h51 += j5 * j1
+        h52 += j5 * j2
+        h53 += j5 * j3
+        h54 += j5 * j4
+        h55 += j5 * j5
+        b0 += d * j0
+        b1 += d * j1
+        b2 += d * j2
+        b3 += d * j3
+        b4 += d * j4
+        b5 += d * j5
+        c += d * d
+    return ((h00, h10, h11, h20, h21, h22, h30, h31, h32, h33, h40, h41, h42, h43, h44,
+             h50, h51, h52, h53, h54, h55), (b0, b1, b2, b3, b4, b5), c, len(rows))
 
 
 def unpack(H) -> np.ndarray:
