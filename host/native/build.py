@@ -1,5 +1,6 @@
-"""cffi builder (API mode, out of line) of host.native._ekf: the tracker's EKF algebra in C (ekf.c) and a
-Sweep frame's pulses to angles and times for the host pipeline's steady path (sweep.c).
+"""cffi builder (API mode, out of line) of host.native._ekf: the tracker's EKF algebra in C (ekf.c), a
+Sweep frame's pulses to angles and times for the host pipeline's steady path (sweep.c) and the pose
+solve's normal equations and Gauss–Newton (solver.c).
 
 setup.py lists it as "host/native/build.py:ffibuilder", so `pip install` compiles it (a source checkout:
 ``python setup.py build_ext --inplace``). -O2 -ffp-contract=off and no -ffast-math: the C must round
@@ -49,10 +50,21 @@ int ekf_tracker_update_keep(double *const *hyps, int nh, const double *points, c
 #define SWEEP_TOO_MANY ...
 int sweep_centre_angles(const char *payload, int n, uint64_t sync, double scale, double tick_hz, double *z,
                         double *times, int *counts, uint64_t *seen_mask);
+#define SOLVER_OK ...
+#define SOLVER_DEFER ...
+#define SOLVER_POSE_SIZE ...
+#define SOLVER_OBS_STRIDE ...
+#define SOLVER_MODEL_SIZE ...
+#define SOLVER_NE_SIZE ...
+#define SOLVER_GN_SIZE ...
+int solver_normal_equations(const double *pose, const double *obs, int n, const double *model, double *out);
+int solver_gauss_newton(const double *pose, const double *obs, int n, const double *model, double sigma,
+                        int max_iterations, const double *start, double *out);
+int solver_solve(const double *H, const double *g, double *x);
 """)
 ffibuilder.set_source(
-    "host.native._ekf", '#include "ekf.h"\n#include "sweep.h"',
-    sources=[str((_HERE / name).relative_to(_ROOT)) for name in ("ekf.c", "sweep.c")],
+    "host.native._ekf", '#include "ekf.h"\n#include "sweep.h"\n#include "solver.h"',
+    sources=[str((_HERE / name).relative_to(_ROOT)) for name in ("ekf.c", "sweep.c", "solver.c")],
     include_dirs=[str(_HERE.relative_to(_ROOT))],
     extra_compile_args=["-O2", "-ffp-contract=off", "-fno-fast-math", "-std=c99"],
     libraries=["m"],

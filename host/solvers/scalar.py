@@ -5,6 +5,13 @@ For a handful of sensors numpy's per-call overhead (about a microsecond per oper
 3-vectors and 6×6 matrices) costs more than the arithmetic itself, so the single-pose paths
 (solve_pose, the tracker's per-sensor prediction) run on floats. Rotations are row-major 9-tuples, vectors
 3-tuples; the definitions are those of host.geometry and host.measurement.
+
+normal_equations, solve and gauss_newton run in C (host/native/solver.c) when host.native is built and
+not switched off (DUALSWEEP_PURE_PYTHON=1), with the same bits: the C performs these functions'
+operations in their order. Where the Python would raise or go to numpy the C defers, and the Python
+(normal_equations_python, solve_python, gauss_newton_python: the reference) runs from the start, so
+results and exceptions are the Python's in every case. Inputs reach the C as doubles: ints give the
+same results while they are exact in a double (|x| < 2⁵³).
 """
 from __future__ import annotations
 
@@ -12,6 +19,7 @@ import math
 
 import numpy as np
 
+from host import native
 from host.measurement import Calibration
 
 _PI = math.pi
@@ -81,7 +89,7 @@ class PlaneModel:
     of the tilt (measurement.predict_angles' t), the phase and the gib terms (g0, g1: (gib_sin,
     gib_cos) of each rotor, or None when both are zero)."""
 
-    __slots__ = ("ideal", "o0", "o1", "t0", "t1", "ph0", "ph1", "cs0", "cs1", "g0", "g1", "cal")
+    __slots__ = ("ideal", "o0", "o1", "t0", "t1", "ph0", "ph1", "cs0", "cs1", "g0", "g1", "cal", "packed")
 
     def __init__(self, cal: Calibration):
         self.cal = cal
@@ -93,6 +101,7 @@ class PlaneModel:
         self.cs1 = math.cos(cal.tilt[1]), math.sin(cal.tilt[1])
         self.g0, self.g1 = ((cal.gib_sin[k], cal.gib_cos[k]) if cal.gib_sin[k] or cal.gib_cos[k] else None
                             for k in (0, 1))
+        self.packed = None      # solver.h's model array, made when the C first needs it
 
 
 def gib(angle: float, gx: float, gy: float, gz: float, g):
@@ -237,7 +246,18 @@ _TRIL = np.tril_indices(6)
 
 def normal_equations(R, p, obs, model: PlaneModel):
     """The Gauss–Newton normal equations at pose (R, p): (JᵀJ packed as its lower triangle row
-    by row, 21 numbers; Jᵀr (6); rᵀr; the number of residuals), J over (p, δθ).
+    by row, 21 numbers; Jᵀr (6); rᵀr; the number of residuals), J over (p, δθ); in C when built,
+    with normal_equations_python's bits."""
+    lib = native.library()
+    if lib is not None:
+        out = _native_normal_equations(lib, R, p, obs, model)
+        if out is not None:
+            return out
+    return normal_equations_python(R, p, obs, model)
+
+
+def normal_equations_python(R, p, obs, model: PlaneModel):
+    """normal_equations in Python, the reference the C copies: (JᵀJ packed, 21; Jᵀr, 6; rᵀr; count).
 
     Accumulated row by row in floats, no J is built: with q = R s + p and u = R s a row is
     (g, u × g), g = d angle / d q."""
@@ -470,7 +490,18 @@ def cholesky_solve(L, b) -> tuple:
 
 
 def solve(H, g):
-    """(JᵀJ)⁻¹ g by Cholesky; numpy's LU where that fails (nearly singular), None if singular."""
+    """(JᵀJ)⁻¹ g by Cholesky; numpy's LU where that fails (nearly singular), None if singular. The
+    Cholesky runs in C when built, with solve_python's bits."""
+    lib = native.library()
+    if lib is not None:
+        x = _native_solve(lib, H, g)
+        if x is not None:
+            return x
+    return solve_python(H, g)
+
+
+def solve_python(H, g):
+    """solve in Python, the reference the C copies."""
     L = cholesky(H)
     if L is not None:
         return cholesky_solve(L, g)
@@ -492,21 +523,32 @@ def step(R, p, delta):
 
 
 def gauss_newton(R, p, obs, model: PlaneModel, sigma: float, max_iterations: int = 12, start=None):
-    """Least-squares pose from a start near it: (R, p, rms, JᵀJ at the last linearisation).
+    """Least-squares pose from a start near it: (R, p, rms, JᵀJ at the last linearisation), as
+    gauss_newton_python (which says how); in C when built, with the same bits."""
+    lib = native.library()
+    if lib is not None:
+        out = _native_gauss_newton(lib, R, p, obs, model, sigma, max_iterations, start)
+        if out is not None:
+            return out
+    return gauss_newton_python(R, p, obs, model, sigma, max_iterations, start)
+
+
+def gauss_newton_python(R, p, obs, model: PlaneModel, sigma: float, max_iterations: int = 12, start=None):
+    """gauss_newton in Python, the reference the C copies: (R, p, rms, JᵀJ at the last linearisation).
 
     Each iteration linearises at the current pose; when the next step would lower the cost by
     less than 10⁻² of one noise variance (max of σ² and the fit's own residual variance), i.e.
     it is under 10 % of a standard deviation, that step is taken without another linearisation
     and the iteration stops. A step that raises the cost is halved, up to 5 times in all.
     ``start``: normal_equations at (R, p), if already computed."""
-    H, g, c, k = normal_equations(R, p, obs, model) if start is None else start
+    H, g, c, k = normal_equations_python(R, p, obs, model) if start is None else start
     if k < 6:
         raise ValueError(f"refine needs at least 6 seen angles for 6 unknowns, got {k}")
     H_last = None
     halvings = 0
     floor = sigma * sigma
     for _ in range(max_iterations):
-        delta = solve(H, g)
+        delta = solve_python(H, g)
         if delta is None:
             break
         H_last = H
@@ -518,7 +560,7 @@ def gauss_newton(R, p, obs, model: PlaneModel, sigma: float, max_iterations: int
             break
         while True:
             R_new, p_new = step(R, p, delta)
-            H_new, g_new, c_new, _ = normal_equations(R_new, p_new, obs, model)
+            H_new, g_new, c_new, _ = normal_equations_python(R_new, p_new, obs, model)
             if c_new <= c or halvings >= 5:
                 break
             halvings += 1
@@ -535,3 +577,93 @@ def covariance(H, sigma: float) -> np.ndarray:
     """σ² (JᵀJ)⁻¹ (6×6, made exactly symmetric) of packed JᵀJ; raises LinAlgError if singular."""
     h_inv = np.linalg.inv(unpack(H))
     return sigma * sigma * 0.5 * (h_inv + h_inv.T)
+
+
+# The C's calls: each packs its inputs into solver.h's arrays and returns None where the Python must
+# run instead (the C deferred, or an input the packing cannot take as doubles: the Python then
+# raises its own error). Arrays are made per call (a few hundred ns): no buffer is shared between
+# threads, as cffi lets go of the GIL during the call.
+_PACK_ERRORS = (TypeError, ValueError, OverflowError, IndexError, AttributeError)
+_INT_MAX = 2 ** 31 - 1
+
+
+def _native_model(ffi, model: PlaneModel):
+    """solver.h's model array of a PlaneModel, made once per model."""
+    packed = model.packed
+    if packed is None:
+        g0, g1 = model.g0 or (0.0, 0.0), model.g1 or (0.0, 0.0)
+        packed = model.packed = ffi.new("double[]", (
+            1.0 if model.ideal else 0.0, *model.o0, *model.o1, model.t0, model.t1, model.ph0, model.ph1,
+            0.0 if model.g0 is None else 1.0, *g0, 0.0 if model.g1 is None else 1.0, *g1))
+    return packed
+
+
+def _native_obs(ffi, obs):
+    """solver.h's observation array: per sensor (sx, sy, sz, azimuth, elevation, seen bits)."""
+    flat = []
+    for sx, sy, sz, a, e in obs:
+        if a is None:
+            flat += (sx, sy, sz, 0.0, 0.0, 0.0) if e is None else (sx, sy, sz, 0.0, e, 2.0)
+        else:
+            flat += (sx, sy, sz, a, 0.0, 1.0) if e is None else (sx, sy, sz, a, e, 3.0)
+    return ffi.new("double[]", flat) if flat else ffi.NULL
+
+
+def _native_pose(ffi, R, p):
+    if len(R) != 9 or len(p) != 3:
+        raise ValueError("a pose is a 9-tuple and a 3-tuple")
+    return ffi.new("double[12]", (*R, *p))
+
+
+def _native_normal_equations(native_module, R, p, obs, model):
+    ffi, lib = native_module.ffi, native_module.lib
+    try:
+        pose, packed = _native_pose(ffi, R, p), _native_obs(ffi, obs)
+        m = _native_model(ffi, model)
+    except _PACK_ERRORS:
+        return None
+    out = ffi.new("double[29]")
+    if lib.solver_normal_equations(pose, packed, len(obs), m, out) != lib.SOLVER_OK:
+        return None
+    v = ffi.unpack(out, 29)
+    return tuple(v[0:21]), tuple(v[21:27]), v[27], int(v[28])
+
+
+def _native_solve(native_module, H, g):
+    ffi, lib = native_module.ffi, native_module.lib
+    if len(H) != 21 or len(g) != 6:
+        return None
+    try:
+        h, b = ffi.new("double[21]", H), ffi.new("double[6]", g)
+    except _PACK_ERRORS:
+        return None
+    x = ffi.new("double[6]")
+    if lib.solver_solve(h, b, x) != lib.SOLVER_OK:
+        return None
+    return tuple(ffi.unpack(x, 6))
+
+
+def _native_gauss_newton(native_module, R, p, obs, model, sigma, max_iterations, start):
+    ffi, lib = native_module.ffi, native_module.lib
+    if (type(max_iterations) is not int or not 0 < max_iterations <= _INT_MAX
+            or not isinstance(sigma, (int, float))):
+        return None
+    try:
+        pose, packed = _native_pose(ffi, R, p), _native_obs(ffi, obs)
+        m = _native_model(ffi, model)
+        if start is None:
+            first = ffi.NULL
+        else:
+            H, g, c, k = start
+            if len(H) != 21 or len(g) != 6 or type(k) is not int:
+                return None
+            first = ffi.new("double[29]", (*H, *g, c, k))
+    except _PACK_ERRORS:
+        return None
+    out = ffi.new("double[35]")
+    if lib.solver_gauss_newton(pose, packed, len(obs), m, sigma, max_iterations, first, out) != lib.SOLVER_OK:
+        return None
+    v = ffi.unpack(out, 35)
+    if v[34]:
+        R, p = tuple(v[0:9]), tuple(v[9:12])
+    return R, p, v[12], tuple(v[13:34])
