@@ -35,11 +35,11 @@ if "--as-baseline" in sys.argv:
 from host.crlb import position_crlb, position_rmse_bound  # noqa: E402
 from host.filter import PoseTracker  # noqa: E402
 from host.geometry import bearings  # noqa: E402
-from host.measurement import ANGLE_RESOLUTION  # noqa: E402
-from host.solvers import pose_distance, solve_pose, solve_poses  # noqa: E402
+from host.measurement import ANGLE_RESOLUTION, IDEAL, predict_angles  # noqa: E402
+from host.solvers import PoseError, pose_distance, solve_pose, solve_poses  # noqa: E402
 from host.solvers.paper import paper_pose  # noqa: E402
 from host.solvers.p3p import p3p  # noqa: E402
-from tests.helpers.synth import facing, plane_angles, rot, sweeps  # noqa: E402
+from tests.helpers.synth import facing, paper_calibration, plane_angles, rot, sweeps  # noqa: E402
 from protocol.constellation import Constellation  # noqa: E402
 
 try:
@@ -180,6 +180,31 @@ def _median_time(fn, repeats=5):
     return statistics.median(times)
 
 
+def _start_rows(count: int, rng) -> list[dict]:
+    """solve_pose µs per call as a run's tracker starts: three sensors, no previous pose, ideal
+    angles (the first solve) and the paper's calibration (the restart once it arrives)."""
+    out = []
+    for name, cal in (("ideal first solve", IDEAL), ("calibrated restart", paper_calibration())):
+        problems = []
+        for _ in range(count):
+            p = _point(rng.uniform(0.8, 4.0), rng.uniform(0.8, 2.3), rng.uniform(0.9, 2.2))
+            world = TRIANGLE.positions @ facing(p, rng.normal(size=3) * 0.3).T + p
+            az, el = predict_angles(world, 0, cal), predict_angles(world, 1, cal)
+            try:
+                solve_pose(az, el, TRIANGLE, calibration=cal)
+            except PoseError:
+                continue        # timed on poses that are found, as a run's starts are
+            problems.append((az, el))
+
+        def solve_all():
+            for az, el in problems:
+                solve_pose(az, el, TRIANGLE, calibration=cal)
+            return len(problems)
+        out.append({"table": "speed", "what": f"solve_pose, 3 sensors, {name}", "unit": "µs/call",
+                    "value": 1e6 * _median_time(solve_all)})
+    return out
+
+
 def _camera_view(y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Bearings (N, 3) in a camera frame whose +z is their mean direction, and their image points."""
     z = y.mean(axis=0)
@@ -226,6 +251,7 @@ def speed_rows(count: int, seed: int = 3) -> list[dict]:
         return len(feed)
     rows.append({"table": "speed", "what": "PoseTracker.update, 4 sensors, moving", "unit": "µs/sweep",
                  "value": 1e6 * _median_time(track)})
+    rows += _start_rows(min(count, 300), rng)
     if poselib is None:
         rows.append({"table": "speed", "what": "poselib.p3p: not installed (pip install poselib)",
                      "unit": "", "value": float("nan")})
@@ -268,7 +294,7 @@ def speed_rows(count: int, seed: int = 3) -> list[dict]:
     return rows
 
 
-_HOST_SPEED_ROWS = 4   # the first four speed rows time host code; the rest are poselib's
+_HOST_SPEED_ROWS = 6   # the first six speed rows time host code; the rest are poselib's
 
 
 def _baseline_speed(baseline: str, count: int) -> list[dict]:

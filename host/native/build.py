@@ -60,7 +60,6 @@ int sweep_centre_angles(const char *payload, int n, uint64_t sync, double scale,
 int solver_normal_equations(const double *pose, const double *obs, int n, const double *model, double *out);
 int solver_gauss_newton(const double *pose, const double *obs, int n, const double *model, double sigma,
                         int max_iterations, const double *start, double *out);
-int solver_solve(const double *H, const double *g, double *x);
 """)
 ffibuilder.set_source(
     "host.native._ekf", '#include "ekf.h"\n#include "sweep.h"\n#include "solver.h"',

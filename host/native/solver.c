@@ -394,16 +394,6 @@ int solver_normal_equations(const double *pose, const double *obs, int n, const 
     return SOLVER_OK;
 }
 
-/* scalar.solve's Cholesky path: x = H^-1 g; SOLVER_DEFER where the Python goes to numpy's LU. */
-int solver_solve(const double *H, const double *g, double *x)
-{
-    double l[21];
-    if (!cholesky(H, l))
-        return SOLVER_DEFER;
-    cholesky_solve(l, g, x);
-    return SOLVER_OK;
-}
-
 /* scalar.gauss_newton from pose; start: normal_equations at it (SOLVER_NE_SIZE), or NULL. */
 int solver_gauss_newton(const double *pose, const double *obs, int n, const double *model, double sigma,
                         int max_iterations, const double *start, double *out)

@@ -44,4 +44,3 @@
 int solver_normal_equations(const double *pose, const double *obs, int n, const double *model, double *out);
 int solver_gauss_newton(const double *pose, const double *obs, int n, const double *model, double sigma,
                         int max_iterations, const double *start, double *out);
-int solver_solve(const double *H, const double *g, double *x);

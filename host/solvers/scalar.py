@@ -6,12 +6,13 @@ For a handful of sensors numpy's per-call overhead (about a microsecond per oper
 (solve_pose, the tracker's per-sensor prediction) run on floats. Rotations are row-major 9-tuples, vectors
 3-tuples; the definitions are those of host.geometry and host.measurement.
 
-normal_equations, solve and gauss_newton run in C (host/native/solver.c) when host.native is built and
-not switched off (DUALSWEEP_PURE_PYTHON=1), with the same bits: the C performs these functions'
-operations in their order. Where the Python would raise or go to numpy the C defers, and the Python
-(normal_equations_python, solve_python, gauss_newton_python: the reference) runs from the start, so
-results and exceptions are the Python's in every case. Inputs reach the C as doubles: ints give the
-same results while they are exact in a double (|x| < 2⁵³).
+normal_equations and gauss_newton run in C (host/native/solver.c) when host.native is built and not
+switched off (DUALSWEEP_PURE_PYTHON=1), with the same bits: the C performs these functions' operations
+in their order. Where the Python would raise or go to numpy the C defers, and the Python
+(normal_equations_python, gauss_newton_python: the reference) runs from the start, so results and
+exceptions are the Python's in every case. Inputs reach the C as doubles: ints give the same results
+while they are exact in a double (|x| < 2⁵³). Observations carries a solve's angles packed for the C
+once, with the switch read once, so its many calls skip both.
 """
 from __future__ import annotations
 
@@ -51,7 +52,12 @@ def matmul3(A, B) -> tuple:
 
 def rotation_angle(A, B) -> float:
     """Angle of the rotation taking A to B (geometry.rotation_angle): acos((tr(AᵀB) − 1) / 2)."""
-    c = (sum(a * b for a, b in zip(A, B)) - 1.0) / 2.0
+    # tr(AᵀB) summed left to right from 0.0, written out: what Python 3.11's sum() does, without
+    # its generator (this runs for every pair of P3P solutions), and the same on later Pythons.
+    a0, a1, a2, a3, a4, a5, a6, a7, a8 = A
+    b0, b1, b2, b3, b4, b5, b6, b7, b8 = B
+    c = (0.0 + a0 * b0 + a1 * b1 + a2 * b2 + a3 * b3 + a4 * b4 + a5 * b5 + a6 * b6 + a7 * b7 + a8 * b8
+         - 1.0) / 2.0
     return math.acos(min(1.0, max(-1.0, c)))
 
 
@@ -248,9 +254,9 @@ def normal_equations(R, p, obs, model: PlaneModel):
     """The Gauss–Newton normal equations at pose (R, p): (JᵀJ packed as its lower triangle row
     by row, 21 numbers; Jᵀr (6); rᵀr; the number of residuals), J over (p, δθ); in C when built,
     with normal_equations_python's bits."""
-    lib = native.library()
+    lib, packed = _native_for(obs)
     if lib is not None:
-        out = _native_normal_equations(lib, R, p, obs, model)
+        out = _native_normal_equations(lib, R, p, obs, model, packed)
         if out is not None:
             return out
     return normal_equations_python(R, p, obs, model)
@@ -490,18 +496,8 @@ def cholesky_solve(L, b) -> tuple:
 
 
 def solve(H, g):
-    """(JᵀJ)⁻¹ g by Cholesky; numpy's LU where that fails (nearly singular), None if singular. The
-    Cholesky runs in C when built, with solve_python's bits."""
-    lib = native.library()
-    if lib is not None:
-        x = _native_solve(lib, H, g)
-        if x is not None:
-            return x
-    return solve_python(H, g)
-
-
-def solve_python(H, g):
-    """solve in Python, the reference the C copies."""
+    """(JᵀJ)⁻¹ g by Cholesky; numpy's LU where that fails (nearly singular), None if singular.
+    Python only: a call into the C costs more than this 6×6 solve (gauss_newton's own runs in C)."""
     L = cholesky(H)
     if L is not None:
         return cholesky_solve(L, g)
@@ -525,9 +521,9 @@ def step(R, p, delta):
 def gauss_newton(R, p, obs, model: PlaneModel, sigma: float, max_iterations: int = 12, start=None):
     """Least-squares pose from a start near it: (R, p, rms, JᵀJ at the last linearisation), as
     gauss_newton_python (which says how); in C when built, with the same bits."""
-    lib = native.library()
+    lib, packed = _native_for(obs)
     if lib is not None:
-        out = _native_gauss_newton(lib, R, p, obs, model, sigma, max_iterations, start)
+        out = _native_gauss_newton(lib, R, p, obs, model, sigma, max_iterations, start, packed)
         if out is not None:
             return out
     return gauss_newton_python(R, p, obs, model, sigma, max_iterations, start)
@@ -548,7 +544,7 @@ def gauss_newton_python(R, p, obs, model: PlaneModel, sigma: float, max_iteratio
     halvings = 0
     floor = sigma * sigma
     for _ in range(max_iterations):
-        delta = solve_python(H, g)
+        delta = solve(H, g)
         if delta is None:
             break
         H_last = H
@@ -606,7 +602,7 @@ def _native_obs(ffi, obs):
             flat += (sx, sy, sz, 0.0, 0.0, 0.0) if e is None else (sx, sy, sz, 0.0, e, 2.0)
         else:
             flat += (sx, sy, sz, a, 0.0, 1.0) if e is None else (sx, sy, sz, a, e, 3.0)
-    return ffi.new("double[]", flat) if flat else ffi.NULL
+    return ffi.new("double[]", flat) if flat else ffi.new("double[1]")
 
 
 def _native_pose(ffi, R, p):
@@ -615,10 +611,45 @@ def _native_pose(ffi, R, p):
     return ffi.new("double[12]", (*R, *p))
 
 
-def _native_normal_equations(native_module, R, p, obs, model):
+class Observations(tuple):
+    """One solve's seen angles, [(sx, sy, sz, azimuth or None, elevation or None)] as the functions
+    here take them (m, object frame; rad), with the switch read once (``native``: the compiled module,
+    or None: the Python runs) and the C's copy of the angles made at the first call that needs it.
+    A tuple of tuples, so that copy cannot go stale."""
+
+    def __new__(cls, obs):
+        """The observations obs (an iterable of 5-sequences)."""
+        self = super().__new__(cls, (tuple(o) for o in obs))
+        self.native = native.library()
+        self.packed = None
+        return self
+
+
+def _native_for(obs):
+    """(compiled module, packed observations) for a call, or (None, None): the Python runs."""
+    if type(obs) is Observations:
+        lib, packed = obs.native, obs.packed
+        if lib is None or packed is not None:
+            return lib, packed
+    else:
+        lib = native.library()
+        if lib is None:
+            return None, None
+    try:
+        packed = _native_obs(lib.ffi, obs)
+    except _PACK_ERRORS:
+        lib = packed = None
+    if type(obs) is Observations:
+        obs.native, obs.packed = lib, packed
+    return lib, packed
+
+
+def _native_normal_equations(native_module, R, p, obs, model, packed=None):
     ffi, lib = native_module.ffi, native_module.lib
     try:
-        pose, packed = _native_pose(ffi, R, p), _native_obs(ffi, obs)
+        pose = _native_pose(ffi, R, p)
+        if packed is None:
+            packed = _native_obs(ffi, obs)
         m = _native_model(ffi, model)
     except _PACK_ERRORS:
         return None
@@ -629,27 +660,15 @@ def _native_normal_equations(native_module, R, p, obs, model):
     return tuple(v[0:21]), tuple(v[21:27]), v[27], int(v[28])
 
 
-def _native_solve(native_module, H, g):
-    ffi, lib = native_module.ffi, native_module.lib
-    if len(H) != 21 or len(g) != 6:
-        return None
-    try:
-        h, b = ffi.new("double[21]", H), ffi.new("double[6]", g)
-    except _PACK_ERRORS:
-        return None
-    x = ffi.new("double[6]")
-    if lib.solver_solve(h, b, x) != lib.SOLVER_OK:
-        return None
-    return tuple(ffi.unpack(x, 6))
-
-
-def _native_gauss_newton(native_module, R, p, obs, model, sigma, max_iterations, start):
+def _native_gauss_newton(native_module, R, p, obs, model, sigma, max_iterations, start, packed=None):
     ffi, lib = native_module.ffi, native_module.lib
     if (type(max_iterations) is not int or not 0 < max_iterations <= _INT_MAX
             or not isinstance(sigma, (int, float))):
         return None
     try:
-        pose, packed = _native_pose(ffi, R, p), _native_obs(ffi, obs)
+        pose = _native_pose(ffi, R, p)
+        if packed is None:
+            packed = _native_obs(ffi, obs)
         m = _native_model(ffi, model)
         if start is None:
             first = ffi.NULL

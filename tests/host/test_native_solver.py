@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 
 from host import native
+from host.geometry import rotation_angle
 from host.measurement import IDEAL, Calibration, predict_angles
 from host.solvers import scalar, solve_pose
 from protocol.constellation import Constellation
@@ -125,24 +126,39 @@ def test_gauss_newton_converges_where_the_truth_is():
     assert rms < 0.01 * SIGMA     # it stops once a step would gain under 10 % of σ
 
 
-def test_solve_is_the_pythons_cholesky():
-    lib = native.library()
-    ran = 0
-    for seed in range(200):
+def test_observations_carry_the_c_and_give_the_same_bits(monkeypatch):
+    """An Observations (a solve's angles packed once) gives what the plain list gives, in C and in Python."""
+    for seed in range(60):
         R, p, obs, model = _problem(seed)
-        H, g, _, _ = scalar.normal_equations_python(R, p, obs, model)
-        got = scalar._native_solve(lib, H, g)
-        assert (got is None) == (scalar.cholesky(H) is None), seed    # it defers exactly where Cholesky fails
-        assert _bits(scalar.solve(H, g)) == _bits(scalar.solve_python(H, g)), seed
-        ran += got is not None
-    assert ran > 150
-    # not positive definite: the C defers and numpy's LU (or None) is the Python's
-    singular = (1.0,) + (0.0,) * 20
-    assert scalar._native_solve(lib, singular, (1.0,) * 6) is None
-    assert scalar.solve(singular, (1.0,) * 6) is None
-    indefinite = (1.0, 0.0, -1.0) + (0.0, 0.0, 1.0) + (0.0, 0.0, 0.0, 1.0) + (0.0,) * 4 + (1.0,) + (0.0,) * 5 + (1.0,)
-    assert scalar._native_solve(lib, indefinite, (1.0,) * 6) is None
-    assert _bits(scalar.solve(indefinite, (1.0,) * 6)) == _bits(scalar.solve_python(indefinite, (1.0,) * 6))
+        carried = scalar.Observations(obs)
+        assert carried.native is native.library() and list(carried) == obs
+        for name in ("normal_equations", "gauss_newton"):
+            args = (SIGMA,) if name == "gauss_newton" else ()
+            expect = _outcome(getattr(scalar, name + "_python"), R, p, obs, model, *args)
+            assert _outcome(getattr(scalar, name), R, p, carried, model, *args) == expect, seed
+            assert _outcome(getattr(scalar, name + "_python"), R, p, carried, model, *args) == expect, seed
+    monkeypatch.setenv(native.PURE_PYTHON_VARIABLE, "1")
+    assert scalar.Observations(obs).native is None
+    # angles the C's array cannot hold (not numbers) leave the Python to raise its own error
+    monkeypatch.delenv(native.PURE_PYTHON_VARIABLE)
+    bad = scalar.Observations([(0.0, 0.0, 0.0, "x", None)] + obs)
+    assert (_outcome(scalar.normal_equations, R, p, bad, model)
+            == _outcome(scalar.normal_equations_python, R, p, bad, model))
+    assert bad.native is None       # packing failed once: the Python runs from then on
+
+
+def test_rotation_angle_is_the_sum_written_out():
+    """scalar.rotation_angle's trace summed left to right from 0.0, as Python 3.11's sum() of floats did."""
+    rng = np.random.default_rng(3)
+    for _ in range(500):
+        A = tuple(rot(rng.normal(size=3)).ravel().tolist())
+        B = tuple(rot(rng.normal(scale=rng.choice((1e-9, 1e-3, 1.0)), size=3)).ravel().tolist())
+        trace = 0.0
+        for a, b in zip(A, B):
+            trace += a * b
+        assert _bits(scalar.rotation_angle(A, B)) == _bits(math.acos(min(1.0, max(-1.0, (trace - 1.0) / 2.0))))
+        assert abs(scalar.rotation_angle(A, B) - rotation_angle(np.array(A).reshape(3, 3),
+                                                                np.array(B).reshape(3, 3))) < 1e-7
 
 
 def _both_ways(R, p, obs, model, **kwargs):
