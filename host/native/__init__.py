@@ -1,10 +1,12 @@
-"""The host's compiled parts, through cffi: the tracker's EKF algebra (host/native/ekf.c) and a Sweep
-frame's pulses to angles and times for the pipeline's steady path (host/native/sweep.c).
+"""The host's compiled parts, through cffi: the tracker's EKF algebra (host/native/ekf.c), a Sweep
+frame's pulses to angles and times for the pipeline's steady path (host/native/sweep.c) and the pose
+solve's normal equations and Gauss–Newton (host/native/solver.c).
 
 Optional: ``library()`` is None when the extension was not built (no compiler at install) or the
-environment sets DUALSWEEP_PURE_PYTHON=1; host/ekf.py and host/filter.py's numpy code and the
-pipeline's decoded-Sweep path then run, and they are the reference the C is tested against
-(tests/host/test_native_ekf*.py, tests/host/test_pipeline_fastpath_native.py).
+environment sets DUALSWEEP_PURE_PYTHON=1; host/ekf.py and host/filter.py's numpy code, the
+pipeline's decoded-Sweep path and host/solvers/scalar.py's Python then run, and they are the
+reference the C is tested against (tests/host/test_native_ekf*.py,
+tests/host/test_pipeline_fastpath_native.py, tests/host/test_native_solver.py: the solver bit for bit).
 """
 from __future__ import annotations
 

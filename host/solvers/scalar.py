@@ -606,6 +606,7 @@ def _native_obs(ffi, obs):
 
 
 def _native_pose(ffi, R, p):
+    """solver.h's pose array: R (9) then p (3)."""
     if len(R) != 9 or len(p) != 3:
         raise ValueError("a pose is a 9-tuple and a 3-tuple")
     return ffi.new("double[12]", (*R, *p))
@@ -620,9 +621,16 @@ class Observations(tuple):
     def __new__(cls, obs):
         """The observations obs (an iterable of 5-sequences)."""
         self = super().__new__(cls, (tuple(o) for o in obs))
-        self.native = native.library()
+        self.native = _solver_library()
         self.packed = None
         return self
+
+
+def _solver_library():
+    """host.native's compiled module when it is in use and holds the solver (a build older than
+    solver.c does not), else None."""
+    lib = native.library()
+    return lib if lib is not None and hasattr(lib.lib, "solver_gauss_newton") else None
 
 
 def _native_for(obs):
@@ -632,7 +640,7 @@ def _native_for(obs):
         if lib is None or packed is not None:
             return lib, packed
     else:
-        lib = native.library()
+        lib = _solver_library()
         if lib is None:
             return None, None
     try:
@@ -662,9 +670,8 @@ def _native_normal_equations(native_module, R, p, obs, model, packed=None):
 
 def _native_gauss_newton(native_module, R, p, obs, model, sigma, max_iterations, start, packed=None):
     ffi, lib = native_module.ffi, native_module.lib
-    if (type(max_iterations) is not int or not 0 < max_iterations <= _INT_MAX
-            or not isinstance(sigma, (int, float))):
-        return None
+    if type(max_iterations) is not int or not 0 < max_iterations <= _INT_MAX or not isinstance(sigma, float):
+        return None     # the Python's own arithmetic (an int σ squares exactly) or its own error
     try:
         pose = _native_pose(ffi, R, p)
         if packed is None:

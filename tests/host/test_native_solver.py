@@ -307,3 +307,17 @@ def test_solve_pose_is_the_same_with_and_without_the_c(monkeypatch, constellatio
             assert outcomes[0] == outcomes[1], (cal, k)
             cases += outcomes[0][0] == "ok"
     assert cases >= 10 and calls     # poses were solved, and with the C
+
+
+def test_an_int_sigma_and_an_older_build_leave_the_python_to_run(monkeypatch):
+    """σ given as an int squares exactly in the Python (the C would round it): the Python runs. A
+    compiled module built before the solver existed has no solver: the Python runs, no AttributeError."""
+    R, p, obs, model = _problem(10)
+    assert scalar._native_gauss_newton(native.library(), R, p, obs, model, 1, 12, None) is None
+    assert _outcome(scalar.gauss_newton, R, p, obs, model, 1) == _outcome(scalar.gauss_newton_python, R, p, obs,
+                                                                          model, 1)
+    older = type("OlderBuild", (), {"lib": object(), "ffi": native.library().ffi})()
+    monkeypatch.setattr(native, "library", lambda: older)
+    assert scalar.Observations(obs).native is None
+    assert _outcome(scalar.gauss_newton, R, p, obs, model, SIGMA) == _outcome(scalar.gauss_newton_python, R, p, obs,
+                                                                              model, SIGMA)
