@@ -11,8 +11,10 @@
  * Where the Python would raise (ZeroDivisionError, a math domain error) or leave its own float
  * arithmetic (a Cholesky that fails sends scalar.solve to numpy's LU), the C returns SOLVER_DEFER
  * before writing its output, and the caller runs the Python from the start: results and exceptions
- * are then the Python's own. NaNs need no deferral: the comparisons below are the Python's, written
- * the same way, so they decide alike.
+ * are then the Python's own. It defers too whenever a NaN reaches its results (only non-finite inputs
+ * or overflow make one): which NaN an operation on two NaNs passes on is left open by IEEE 754 and
+ * varies with the order a compiler puts the operands in (math.atan2 also makes its own), so NaN
+ * bits cannot be copied; the comparisons, written as the Python's, would decide alike.
  *
  * Units: m and rad; layouts in solver.h.
  */
@@ -38,6 +40,15 @@ static double py_mod(double x, double m)
         r = copysign(0.0, m);
     }
     return r;
+}
+
+/* Whether any of v[0..n) is a NaN. */
+static int any_nan(const double *v, int n)
+{
+    for (int i = 0; i < n; i++)
+        if (isnan(v[i]))
+            return 1;
+    return 0;
 }
 
 /* scalar.wrap: into [-pi, pi). */
@@ -388,7 +399,7 @@ static void cholesky_solve(const double *l, const double *b, double *x)
 int solver_normal_equations(const double *pose, const double *obs, int n, const double *model, double *out)
 {
     double tmp[SOLVER_NE_SIZE];
-    if (normal_equations(pose, pose + 9, obs, n, model, tmp))
+    if (normal_equations(pose, pose + 9, obs, n, model, tmp) || any_nan(tmp, SOLVER_NE_SIZE))
         return SOLVER_DEFER;
     memcpy(out, tmp, sizeof tmp);
     return SOLVER_OK;
@@ -406,6 +417,8 @@ int solver_gauss_newton(const double *pose, const double *obs, int n, const doub
     if (start != NULL)
         memcpy(ne, start, sizeof ne);
     else if (normal_equations(R, p, obs, n, model, ne))
+        return SOLVER_DEFER;
+    if (any_nan(ne, SOLVER_NE_SIZE) || any_nan(pose, SOLVER_POSE_SIZE))
         return SOLVER_DEFER;
     double k = ne[SOLVER_NE_K];
     if (!(k >= 6.0))
@@ -435,7 +448,8 @@ int solver_gauss_newton(const double *pose, const double *obs, int n, const doub
         }
         double c_new;
         for (;;) {
-            if (step(R, p, delta, R_new, p_new) || normal_equations(R_new, p_new, obs, n, model, ne_new))
+            if (step(R, p, delta, R_new, p_new) || normal_equations(R_new, p_new, obs, n, model, ne_new)
+                || any_nan(ne_new, SOLVER_NE_SIZE))
                 return SOLVER_DEFER;
             c_new = ne_new[SOLVER_NE_C];
             if (c_new <= c || halvings >= 5)
@@ -458,5 +472,5 @@ int solver_gauss_newton(const double *pose, const double *obs, int n, const doub
     out[SOLVER_GN_RMS] = sqrt(ne[SOLVER_NE_C] / k);
     memcpy(out + SOLVER_GN_H, H_last, sizeof H_last);
     out[SOLVER_GN_MOVED] = moved;
-    return SOLVER_OK;
+    return any_nan(out, SOLVER_GN_SIZE) ? SOLVER_DEFER : SOLVER_OK;
 }

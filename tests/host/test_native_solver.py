@@ -243,17 +243,40 @@ def test_too_few_angles_and_no_iterations_raise_the_pythons_errors():
             == _outcome(scalar.gauss_newton_python, R, p, obs, model, SIGMA, start=((0.0,) * 20, (0.0,) * 6, 0.0, 8)))
 
 
-def test_non_finite_angles_give_the_pythons_bits():
-    """A NaN or infinite angle (not None) flows through both as IEEE arithmetic: no exception, the same NaNs."""
+def _has_nan(outcome) -> bool:
+    return outcome[0] == "ok" and any(math.isnan(struct.unpack("<d", b)[0]) for b in _flat(outcome[1]))
+
+
+def _flat(x):
+    if isinstance(x, tuple):
+        for v in x:
+            yield from _flat(v)
+    elif isinstance(x, bytes):
+        yield x
+
+
+def test_non_finite_inputs_give_the_pythons_bits():
+    """A NaN or infinite angle (not None) or pose entry: where the Python raises or its results hold a
+    NaN (whose bits IEEE 754 leaves to the operand order) the C defers, and the Python's own bits or
+    exception come out; a huge finite angle stays in the C."""
     lib = native.library()
-    for seed, bad in ((1, math.nan), (2, math.inf), (3, -math.inf), (6, 1e300)):
+    neg = math.inf - math.inf       # the hardware's own NaN, sign bit set
+    cases = 0
+    for seed in range(12):
         R, p, obs, model = _problem(seed)
-        obs = list(obs)
         s = obs[0]
-        obs[0] = (s[0], s[1], s[2], bad, s[4])
-        got = scalar._native_normal_equations(lib, R, p, obs, model)
-        assert got is not None and ("ok", _bits(got)) == _outcome(scalar.normal_equations_python, R, p, obs, model)
-        _both_ways(R, p, obs, model)
+        variants = [(R, p, [(s[0], s[1], s[2], bad, s[4])] + obs[1:]) for bad in (math.nan, math.inf, -math.inf, 1e300)]
+        variants += [(R, (neg, p[1], p[2]), obs), (R, (p[0], math.nan, p[2]), obs), ((math.inf,) + R[1:], p, obs),
+                     (R[:4] + (neg,) + R[5:], p, obs)]
+        for R1, p1, obs1 in variants:
+            expect = _outcome(scalar.normal_equations_python, R1, p1, obs1, model)
+            got = scalar._native_normal_equations(lib, R1, p1, obs1, model)
+            assert (got is None) == (expect[0] == "raised" or _has_nan(expect)), seed
+            if got is not None:
+                assert ("ok", _bits(got)) == expect, seed
+                cases += 1
+            _both_ways(R1, p1, obs1, model)
+    assert cases >= 12      # the huge finite angle at least ran in the C
 
 
 def test_wrapped_residuals_give_the_pythons_bits():
