@@ -163,7 +163,7 @@ def solve_pose(azimuth, elevation, constellation, *, previous=None, method: str 
         if fa or fe:
             seen.append(i)
             obs.append((s[0], s[1], s[2], a if fa else None, e if fe else None))
-    obs = scalar.Observations(obs)      # packed once for the C's many calls below
+    obs = scalar.Observations(obs)      # packed once for the C's calls below
     n_angles = sum(complete) + len(seen)
     n_complete = sum(complete)
     prev = _pose_of(previous)

@@ -614,16 +614,14 @@ def _native_pose(ffi, R, p):
 
 class Observations(tuple):
     """One solve's seen angles, [(sx, sy, sz, azimuth or None, elevation or None)] as the functions
-    here take them (m, object frame; rad), with the switch read once (``native``: the compiled module,
-    or None: the Python runs) and the C's copy of the angles made at the first call that needs it.
-    A tuple of tuples, so that copy cannot go stale."""
+    here take them (m, object frame; rad; the items tuples), that read the switch and make the C's copy
+    of the angles once, at the first call that needs them (``native``: the compiled module, or None:
+    the Python runs; ``packed``: that copy). Immutable, so the copy cannot go stale; making one costs
+    no more than the tuple (a solve that never calls the C pays nothing)."""
 
-    def __new__(cls, obs):
-        """The observations obs (an iterable of 5-sequences)."""
-        self = super().__new__(cls, (tuple(o) for o in obs))
-        self.native = _solver_library()
-        self.packed = None
-        return self
+    native = None
+    packed = None
+    resolved = False
 
 
 def _solver_library():
@@ -635,20 +633,17 @@ def _solver_library():
 
 def _native_for(obs):
     """(compiled module, packed observations) for a call, or (None, None): the Python runs."""
-    if type(obs) is Observations:
-        lib, packed = obs.native, obs.packed
-        if lib is None or packed is not None:
-            return lib, packed
-    else:
-        lib = _solver_library()
-        if lib is None:
-            return None, None
-    try:
-        packed = _native_obs(lib.ffi, obs)
-    except _PACK_ERRORS:
-        lib = packed = None
-    if type(obs) is Observations:
-        obs.native, obs.packed = lib, packed
+    carried = type(obs) is Observations
+    if carried and obs.resolved:
+        return obs.native, obs.packed
+    lib, packed = _solver_library(), None
+    if lib is not None:
+        try:
+            packed = _native_obs(lib.ffi, obs)
+        except _PACK_ERRORS:
+            lib = None
+    if carried:
+        obs.native, obs.packed, obs.resolved = lib, packed, True
     return lib, packed
 
 

@@ -131,16 +131,22 @@ def test_observations_carry_the_c_and_give_the_same_bits(monkeypatch):
     for seed in range(60):
         R, p, obs, model = _problem(seed)
         carried = scalar.Observations(obs)
-        assert carried.native is native.library() and list(carried) == obs
+        assert list(carried) == obs
         for name in ("normal_equations", "gauss_newton"):
             args = (SIGMA,) if name == "gauss_newton" else ()
             expect = _outcome(getattr(scalar, name + "_python"), R, p, obs, model, *args)
             assert _outcome(getattr(scalar, name), R, p, carried, model, *args) == expect, seed
             assert _outcome(getattr(scalar, name + "_python"), R, p, carried, model, *args) == expect, seed
+        assert carried.native is native.library() and carried.packed is not None
+    # the switch is read at the first call, and kept for the rest of the solve
     monkeypatch.setenv(native.PURE_PYTHON_VARIABLE, "1")
-    assert scalar.Observations(obs).native is None
-    # angles the C's array cannot hold (not numbers) leave the Python to raise its own error
+    pure = scalar.Observations(obs)
+    scalar.normal_equations(R, p, pure, model)
+    assert pure.native is None
     monkeypatch.delenv(native.PURE_PYTHON_VARIABLE)
+    scalar.normal_equations(R, p, pure, model)
+    assert pure.native is None
+    # angles the C's array cannot hold (not numbers) leave the Python to raise its own error
     bad = scalar.Observations([(0.0, 0.0, 0.0, "x", None)] + obs)
     assert (_outcome(scalar.normal_equations, R, p, bad, model)
             == _outcome(scalar.normal_equations_python, R, p, bad, model))
@@ -341,6 +347,9 @@ def test_an_int_sigma_and_an_older_build_leave_the_python_to_run(monkeypatch):
                                                                           model, 1)
     older = type("OlderBuild", (), {"lib": object(), "ffi": native.library().ffi})()
     monkeypatch.setattr(native, "library", lambda: older)
-    assert scalar.Observations(obs).native is None
+    carried = scalar.Observations(obs)
+    assert (_outcome(scalar.gauss_newton, R, p, carried, model, SIGMA)
+            == _outcome(scalar.gauss_newton_python, R, p, obs, model, SIGMA))
+    assert carried.native is None
     assert _outcome(scalar.gauss_newton, R, p, obs, model, SIGMA) == _outcome(scalar.gauss_newton_python, R, p, obs,
                                                                               model, SIGMA)
