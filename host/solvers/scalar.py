@@ -5,6 +5,14 @@ For a handful of sensors numpy's per-call overhead (about a microsecond per oper
 3-vectors and 6×6 matrices) costs more than the arithmetic itself, so the single-pose paths
 (solve_pose, the tracker's per-sensor prediction) run on floats. Rotations are row-major 9-tuples, vectors
 3-tuples; the definitions are those of host.geometry and host.measurement.
+
+normal_equations and gauss_newton run in C (host/native/solver.c) when host.native is built and not
+switched off (DUALSWEEP_PURE_PYTHON=1), with the same bits: the C performs these functions' operations
+in their order. Where the Python would raise or go to numpy the C defers, and the Python
+(normal_equations_python, gauss_newton_python: the reference) runs from the start, so results and
+exceptions are the Python's in every case. Inputs reach the C as doubles: ints give the same results
+while they are exact in a double (|x| < 2⁵³). Observations carries a solve's angles packed for the C
+once, with the switch read once, so its many calls skip both.
 """
 from __future__ import annotations
 
@@ -12,6 +20,7 @@ import math
 
 import numpy as np
 
+from host import native
 from host.measurement import Calibration
 
 _PI = math.pi
@@ -43,7 +52,12 @@ def matmul3(A, B) -> tuple:
 
 def rotation_angle(A, B) -> float:
     """Angle of the rotation taking A to B (geometry.rotation_angle): acos((tr(AᵀB) − 1) / 2)."""
-    c = (sum(a * b for a, b in zip(A, B)) - 1.0) / 2.0
+    # tr(AᵀB) summed left to right from 0.0, written out: what Python 3.11's sum() does, without
+    # its generator (this runs for every pair of P3P solutions), and the same on later Pythons.
+    a0, a1, a2, a3, a4, a5, a6, a7, a8 = A
+    b0, b1, b2, b3, b4, b5, b6, b7, b8 = B
+    c = (0.0 + a0 * b0 + a1 * b1 + a2 * b2 + a3 * b3 + a4 * b4 + a5 * b5 + a6 * b6 + a7 * b7 + a8 * b8
+         - 1.0) / 2.0
     return math.acos(min(1.0, max(-1.0, c)))
 
 
@@ -81,7 +95,7 @@ class PlaneModel:
     of the tilt (measurement.predict_angles' t), the phase and the gib terms (g0, g1: (gib_sin,
     gib_cos) of each rotor, or None when both are zero)."""
 
-    __slots__ = ("ideal", "o0", "o1", "t0", "t1", "ph0", "ph1", "cs0", "cs1", "g0", "g1", "cal")
+    __slots__ = ("ideal", "o0", "o1", "t0", "t1", "ph0", "ph1", "cs0", "cs1", "g0", "g1", "cal", "packed")
 
     def __init__(self, cal: Calibration):
         self.cal = cal
@@ -93,6 +107,7 @@ class PlaneModel:
         self.cs1 = math.cos(cal.tilt[1]), math.sin(cal.tilt[1])
         self.g0, self.g1 = ((cal.gib_sin[k], cal.gib_cos[k]) if cal.gib_sin[k] or cal.gib_cos[k] else None
                             for k in (0, 1))
+        self.packed = None      # solver.h's model array, made when the C first needs it
 
 
 def gib(angle: float, gx: float, gy: float, gz: float, g):
@@ -237,7 +252,18 @@ _TRIL = np.tril_indices(6)
 
 def normal_equations(R, p, obs, model: PlaneModel):
     """The Gauss–Newton normal equations at pose (R, p): (JᵀJ packed as its lower triangle row
-    by row, 21 numbers; Jᵀr (6); rᵀr; the number of residuals), J over (p, δθ).
+    by row, 21 numbers; Jᵀr (6); rᵀr; the number of residuals), J over (p, δθ); in C when built,
+    with normal_equations_python's bits."""
+    lib, packed = _native_for(obs)
+    if lib is not None:
+        out = _native_normal_equations(lib, R, p, obs, model, packed)
+        if out is not None:
+            return out
+    return normal_equations_python(R, p, obs, model)
+
+
+def normal_equations_python(R, p, obs, model: PlaneModel):
+    """normal_equations in Python, the reference the C copies: (JᵀJ packed, 21; Jᵀr, 6; rᵀr; count).
 
     Accumulated row by row in floats, no J is built: with q = R s + p and u = R s a row is
     (g, u × g), g = d angle / d q."""
@@ -321,7 +347,10 @@ def normal_equations(R, p, obs, model: PlaneModel):
 
 
 def _normal_equations_calibrated(R, p, obs, model: PlaneModel):
-    # With offsets and tilt every row has all six entries: a 7×7 product of [J r] is cheapest.
+    # With offsets and tilt every row has all six entries. The 28 lower-triangle sums of the 7×7
+    # [J r]ᵀ[J r] are accumulated row by row in floats, each over the residual rows in order (as
+    # the ideal branch): a BLAS product's summation order depends on the CPU's kernel, so its last
+    # bits would not be the same on every machine, and host/native/solver.c could not match them.
     r00, r01, r02, r10, r11, r12, r20, r21, r22 = R
     px, py, pz = p
     (o0x, o0y, o0z), (o1x, o1y, o1z) = model.o0, model.o1
@@ -336,17 +365,48 @@ def _normal_equations_calibrated(R, p, obs, model: PlaneModel):
             ang, j0, j1, j2 = angle_gradient(X - o0x, Y - o0y, Z - o0z, t0)
             if model.g0 is not None:
                 ang, j0, j1, j2 = gib(ang, j0, j1, j2, model.g0)
-            rows += (j0, j1, j2, uy * j2 - uz * j1, uz * j0 - ux * j2, ux * j1 - uy * j0,
-                     wrap(a - ang - ph0))
+            rows.append((j0, j1, j2, uy * j2 - uz * j1, uz * j0 - ux * j2, ux * j1 - uy * j0,
+                         wrap(a - ang - ph0)))
         if e is not None:
             ang, j2, j1, j0 = angle_gradient(Z - o1z, Y - o1y, X - o1x, t1)
             if model.g1 is not None:
                 ang, j2, j1, j0 = gib(ang, j2, j1, j0, model.g1)
-            rows += (j0, j1, j2, uy * j2 - uz * j1, uz * j0 - ux * j2, ux * j1 - uy * j0,
-                     wrap(e - ang - ph1))
-    A = np.array(rows).reshape(-1, 7)
-    N = A.T @ A
-    return tuple(N[_TRIL].tolist()), tuple(N[6, :6].tolist()), float(N[6, 6]), len(A)
+            rows.append((j0, j1, j2, uy * j2 - uz * j1, uz * j0 - ux * j2, ux * j1 - uy * j0,
+                         wrap(e - ang - ph1)))
+    h00 = h10 = h11 = h20 = h21 = h22 = h30 = h31 = h32 = h33 = 0.0
+    h40 = h41 = h42 = h43 = h44 = h50 = h51 = h52 = h53 = h54 = h55 = 0.0
+    b0 = b1 = b2 = b3 = b4 = b5 = c = 0.0
+    for j0, j1, j2, j3, j4, j5, d in rows:
+        h00 += j0 * j0
+        h10 += j1 * j0
+        h11 += j1 * j1
+        h20 += j2 * j0
+        h21 += j2 * j1
+        h22 += j2 * j2
+        h30 += j3 * j0
+        h31 += j3 * j1
+        h32 += j3 * j2
+        h33 += j3 * j3
+        h40 += j4 * j0
+        h41 += j4 * j1
+        h42 += j4 * j2
+        h43 += j4 * j3
+        h44 += j4 * j4
+        h50 += j5 * j0
+        h51 += j5 * j1
+        h52 += j5 * j2
+        h53 += j5 * j3
+        h54 += j5 * j4
+        h55 += j5 * j5
+        b0 += d * j0
+        b1 += d * j1
+        b2 += d * j2
+        b3 += d * j3
+        b4 += d * j4
+        b5 += d * j5
+        c += d * d
+    return ((h00, h10, h11, h20, h21, h22, h30, h31, h32, h33, h40, h41, h42, h43, h44,
+             h50, h51, h52, h53, h54, h55), (b0, b1, b2, b3, b4, b5), c, len(rows))
 
 
 def unpack(H) -> np.ndarray:
@@ -436,7 +496,8 @@ def cholesky_solve(L, b) -> tuple:
 
 
 def solve(H, g):
-    """(JᵀJ)⁻¹ g by Cholesky; numpy's LU where that fails (nearly singular), None if singular."""
+    """(JᵀJ)⁻¹ g by Cholesky; numpy's LU where that fails (nearly singular), None if singular.
+    Python only: a call into the C costs more than this 6×6 solve (gauss_newton's own runs in C)."""
     L = cholesky(H)
     if L is not None:
         return cholesky_solve(L, g)
@@ -458,14 +519,25 @@ def step(R, p, delta):
 
 
 def gauss_newton(R, p, obs, model: PlaneModel, sigma: float, max_iterations: int = 12, start=None):
-    """Least-squares pose from a start near it: (R, p, rms, JᵀJ at the last linearisation).
+    """Least-squares pose from a start near it: (R, p, rms, JᵀJ at the last linearisation), as
+    gauss_newton_python (which says how); in C when built, with the same bits."""
+    lib, packed = _native_for(obs)
+    if lib is not None:
+        out = _native_gauss_newton(lib, R, p, obs, model, sigma, max_iterations, start, packed)
+        if out is not None:
+            return out
+    return gauss_newton_python(R, p, obs, model, sigma, max_iterations, start)
+
+
+def gauss_newton_python(R, p, obs, model: PlaneModel, sigma: float, max_iterations: int = 12, start=None):
+    """gauss_newton in Python, the reference the C copies: (R, p, rms, JᵀJ at the last linearisation).
 
     Each iteration linearises at the current pose; when the next step would lower the cost by
     less than 10⁻² of one noise variance (max of σ² and the fit's own residual variance), i.e.
     it is under 10 % of a standard deviation, that step is taken without another linearisation
     and the iteration stops. A step that raises the cost is halved, up to 5 times in all.
     ``start``: normal_equations at (R, p), if already computed."""
-    H, g, c, k = normal_equations(R, p, obs, model) if start is None else start
+    H, g, c, k = normal_equations_python(R, p, obs, model) if start is None else start
     if k < 6:
         raise ValueError(f"refine needs at least 6 seen angles for 6 unknowns, got {k}")
     H_last = None
@@ -484,7 +556,7 @@ def gauss_newton(R, p, obs, model: PlaneModel, sigma: float, max_iterations: int
             break
         while True:
             R_new, p_new = step(R, p, delta)
-            H_new, g_new, c_new, _ = normal_equations(R_new, p_new, obs, model)
+            H_new, g_new, c_new, _ = normal_equations_python(R_new, p_new, obs, model)
             if c_new <= c or halvings >= 5:
                 break
             halvings += 1
@@ -501,3 +573,118 @@ def covariance(H, sigma: float) -> np.ndarray:
     """σ² (JᵀJ)⁻¹ (6×6, made exactly symmetric) of packed JᵀJ; raises LinAlgError if singular."""
     h_inv = np.linalg.inv(unpack(H))
     return sigma * sigma * 0.5 * (h_inv + h_inv.T)
+
+
+# The C's calls: each packs its inputs into solver.h's arrays and returns None where the Python must
+# run instead (the C deferred, or an input the packing cannot take as doubles: the Python then
+# raises its own error). Arrays are made per call (a few hundred ns): no buffer is shared between
+# threads, as cffi lets go of the GIL during the call.
+_PACK_ERRORS = (TypeError, ValueError, OverflowError, IndexError, AttributeError)
+_INT_MAX = 2 ** 31 - 1
+
+
+def _native_model(ffi, model: PlaneModel):
+    """solver.h's model array of a PlaneModel, made once per model."""
+    packed = model.packed
+    if packed is None:
+        g0, g1 = model.g0 or (0.0, 0.0), model.g1 or (0.0, 0.0)
+        packed = model.packed = ffi.new("double[]", (
+            1.0 if model.ideal else 0.0, *model.o0, *model.o1, model.t0, model.t1, model.ph0, model.ph1,
+            0.0 if model.g0 is None else 1.0, *g0, 0.0 if model.g1 is None else 1.0, *g1))
+    return packed
+
+
+def _native_obs(ffi, obs):
+    """solver.h's observation array: per sensor (sx, sy, sz, azimuth, elevation, seen bits)."""
+    flat = []
+    for sx, sy, sz, a, e in obs:
+        if a is None:
+            flat += (sx, sy, sz, 0.0, 0.0, 0.0) if e is None else (sx, sy, sz, 0.0, e, 2.0)
+        else:
+            flat += (sx, sy, sz, a, 0.0, 1.0) if e is None else (sx, sy, sz, a, e, 3.0)
+    return ffi.new("double[]", flat) if flat else ffi.new("double[1]")
+
+
+def _native_pose(ffi, R, p):
+    """solver.h's pose array: R (9) then p (3)."""
+    if len(R) != 9 or len(p) != 3:
+        raise ValueError("a pose is a 9-tuple and a 3-tuple")
+    return ffi.new("double[12]", (*R, *p))
+
+
+class Observations(tuple):
+    """One solve's seen angles, [(sx, sy, sz, azimuth or None, elevation or None)] as the functions
+    here take them (m, object frame; rad; the items tuples), that read the switch and make the C's copy
+    of the angles once, at the first call that needs them (``native``: the compiled module, or None:
+    the Python runs; ``packed``: that copy). Immutable, so the copy cannot go stale; making one costs
+    no more than the tuple (a solve that never calls the C pays nothing)."""
+
+    native = None
+    packed = None
+    resolved = False
+
+
+def _solver_library():
+    """host.native's compiled module when it is in use and holds the solver (a build older than
+    solver.c does not), else None."""
+    lib = native.library()
+    return lib if lib is not None and hasattr(lib.lib, "solver_gauss_newton") else None
+
+
+def _native_for(obs):
+    """(compiled module, packed observations) for a call, or (None, None): the Python runs."""
+    carried = type(obs) is Observations
+    if carried and obs.resolved:
+        return obs.native, obs.packed
+    lib, packed = _solver_library(), None
+    if lib is not None:
+        try:
+            packed = _native_obs(lib.ffi, obs)
+        except _PACK_ERRORS:
+            lib = None
+    if carried:
+        obs.native, obs.packed, obs.resolved = lib, packed, True
+    return lib, packed
+
+
+def _native_normal_equations(native_module, R, p, obs, model, packed=None):
+    ffi, lib = native_module.ffi, native_module.lib
+    try:
+        pose = _native_pose(ffi, R, p)
+        if packed is None:
+            packed = _native_obs(ffi, obs)
+        m = _native_model(ffi, model)
+    except _PACK_ERRORS:
+        return None
+    out = ffi.new("double[29]")
+    if lib.solver_normal_equations(pose, packed, len(obs), m, out) != lib.SOLVER_OK:
+        return None
+    v = ffi.unpack(out, 29)
+    return tuple(v[0:21]), tuple(v[21:27]), v[27], int(v[28])
+
+
+def _native_gauss_newton(native_module, R, p, obs, model, sigma, max_iterations, start, packed=None):
+    ffi, lib = native_module.ffi, native_module.lib
+    if type(max_iterations) is not int or not 0 < max_iterations <= _INT_MAX or not isinstance(sigma, float):
+        return None     # the Python's own arithmetic (an int σ squares exactly) or its own error
+    try:
+        pose = _native_pose(ffi, R, p)
+        if packed is None:
+            packed = _native_obs(ffi, obs)
+        m = _native_model(ffi, model)
+        if start is None:
+            first = ffi.NULL
+        else:
+            H, g, c, k = start
+            if len(H) != 21 or len(g) != 6 or type(k) is not int:
+                return None
+            first = ffi.new("double[29]", (*H, *g, c, k))
+    except _PACK_ERRORS:
+        return None
+    out = ffi.new("double[35]")
+    if lib.solver_gauss_newton(pose, packed, len(obs), m, sigma, max_iterations, first, out) != lib.SOLVER_OK:
+        return None
+    v = ffi.unpack(out, 35)
+    if v[34]:
+        R, p = tuple(v[0:9]), tuple(v[9:12])
+    return R, p, v[12], tuple(v[13:34])
