@@ -13,7 +13,7 @@ from setuptools.command.build_ext import build_ext
 
 NATIVE = [
     "firmware_model/native/build.py:ffibuilder",  # the board's chip and firmware core (firmware_model/native)
-    "host/native/build.py:ffibuilder",            # the tracker's EKF algebra (host/native)
+    "host/native/build.py:ffibuilder",            # the tracker's EKF algebra and the pose solve's Gauss-Newton (host/native)
 ]
 
 
