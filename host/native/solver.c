@@ -5,8 +5,9 @@
  * Python's operations in its order (left to right, no reassociation), on IEEE doubles (Python's
  * floats) with the same libm (math.sin, cos, atan2, asin; sqrt is correctly rounded either way);
  * Python's float % is fmod with its sign fix (py_mod). Built with -O2 -ffp-contract=off and no
- * -ffast-math, so nothing is fused or reordered. sin and cos are called through pointers so the
- * compiler cannot merge a pair into one sincos call, whose last bits need not be theirs.
+ * -ffast-math, so nothing is fused or reordered. The maths it shares with the EKF (the wrap, the
+ * rotation of a vector, the plane angle's gradient) is scalar_math.h's, which calls sin and cos one
+ * by one; gib's pair goes through the same pointers.
  *
  * Where the Python would raise (ZeroDivisionError, a math domain error) or leave its own float
  * arithmetic (a Cholesky that fails sends scalar.solve to numpy's LU), the C returns SOLVER_DEFER
@@ -21,26 +22,8 @@
 #include <math.h>
 #include <string.h>
 
+#include "scalar_math.h"
 #include "solver.h"
-
-static const double PI = 3.141592653589793;
-static const double TWO_PI = 6.283185307179586;
-
-static double (*volatile libm_sin)(double) = sin;
-static double (*volatile libm_cos)(double) = cos;
-
-/* Python's float % (Objects/floatobject.c float_rem): fmod, then the sign of the divisor. */
-static double py_mod(double x, double m)
-{
-    double r = fmod(x, m);
-    if (r != 0.0) {                     /* NaN too, as Python's `if (mod)` */
-        if ((m < 0) != (r < 0))
-            r += m;
-    } else {
-        r = copysign(0.0, m);
-    }
-    return r;
-}
 
 /* Whether any of v[0..n) is a NaN. */
 static int any_nan(const double *v, int n)
@@ -49,56 +32,6 @@ static int any_nan(const double *v, int n)
         if (isnan(v[i]))
             return 1;
     return 0;
-}
-
-/* scalar.wrap: into [-pi, pi). */
-static double wrap(double d)
-{
-    if (-PI <= d && d < PI)
-        return d;
-    return py_mod(d + PI, TWO_PI) - PI;
-}
-
-/* scalar.rotation_from_vector: exp([v]x), row-major. */
-static int rotation_from_vector(double x, double y, double z, double m[9])
-{
-    double t2 = x * x + y * y + z * z;
-    double a, b;
-    if (t2 < 1e-12) {
-        a = 1.0 - t2 / 6.0;
-        b = 0.5 - t2 / 24.0;
-    } else {
-        if (isinf(t2))
-            return SOLVER_DEFER;        /* math.sin(inf) raises */
-        double t = sqrt(t2);
-        a = libm_sin(t) / t;
-        b = (1.0 - libm_cos(t)) / t2;
-    }
-    double bxy = b * x * y, bxz = b * x * z, byz = b * y * z;
-    m[0] = 1.0 - b * (y * y + z * z);
-    m[1] = bxy - a * z;
-    m[2] = bxz + a * y;
-    m[3] = bxy + a * z;
-    m[4] = 1.0 - b * (x * x + z * z);
-    m[5] = byz - a * x;
-    m[6] = bxz - a * y;
-    m[7] = byz + a * x;
-    m[8] = 1.0 - b * (x * x + y * y);
-    return SOLVER_OK;
-}
-
-/* scalar.matmul3: out = A B (out may alias neither). */
-static void matmul3(const double a[9], const double b[9], double out[9])
-{
-    out[0] = a[0] * b[0] + a[1] * b[3] + a[2] * b[6];
-    out[1] = a[0] * b[1] + a[1] * b[4] + a[2] * b[7];
-    out[2] = a[0] * b[2] + a[1] * b[5] + a[2] * b[8];
-    out[3] = a[3] * b[0] + a[4] * b[3] + a[5] * b[6];
-    out[4] = a[3] * b[1] + a[4] * b[4] + a[5] * b[7];
-    out[5] = a[3] * b[2] + a[4] * b[5] + a[5] * b[8];
-    out[6] = a[6] * b[0] + a[7] * b[3] + a[8] * b[6];
-    out[7] = a[6] * b[1] + a[7] * b[4] + a[8] * b[7];
-    out[8] = a[6] * b[2] + a[7] * b[5] + a[8] * b[8];
 }
 
 /* scalar.step: the pose (R, p) moved by delta = (dp, dtheta) into (Rn, pn). */
@@ -120,46 +53,13 @@ static double dot6(const double a[6], const double b[6])
     return a[0] * b[0] + a[1] * b[1] + a[2] * b[2] + a[3] * b[3] + a[4] * b[4] + a[5] * b[5];
 }
 
-/* scalar.angle_gradient: angle and gradient of atan2(b, a) + asin(c t / hypot(a, b)) into g. */
-static int angle_gradient(double a, double b, double c, double t, double g[4])
-{
-    double rho2 = a * a + b * b;
-    if (rho2 == 0.0)
-        return SOLVER_DEFER;            /* 1.0 / rho2: ZeroDivisionError */
-    double i = 1.0 / rho2;
-    if (t == 0.0) {
-        g[0] = atan2(b, a);
-        g[1] = -b * i;
-        g[2] = a * i;
-        g[3] = 0.0;
-        return SOLVER_OK;
-    }
-    double rho = sqrt(rho2);
-    double w = c * t / rho;
-    double one_w2 = 1.0 - w * w;
-    if (one_w2 < 0.0)
-        return SOLVER_DEFER;            /* math.sqrt of a negative number */
-    double root = sqrt(one_w2);
-    if (root == 0.0)
-        return SOLVER_DEFER;            /* 1.0 / 0.0 */
-    if (fabs(w) > 1.0)
-        return SOLVER_DEFER;            /* math.asin outside [-1, 1] */
-    double k = 1.0 / root;
-    double wk = w * k;
-    g[0] = atan2(b, a) + asin(w);
-    g[1] = -b * i - wk * a * i;
-    g[2] = a * i - wk * b * i;
-    g[3] = t * k / rho;
-    return SOLVER_OK;
-}
-
 /* scalar.gib on g = (angle, gradient), the terms (gib_sin, gib_cos) = gsc. */
 static int gib(double g[4], const double gsc[2])
 {
     double gs = gsc[0], gc = gsc[1];
     if (isinf(g[0]))
         return SOLVER_DEFER;            /* math.sin(inf) raises */
-    double s = libm_sin(g[0]), c = libm_cos(g[0]);
+    double s = scalar_sin(g[0]), c = scalar_cos(g[0]);
     double f = 1.0 + gs * c - gc * s;
     g[0] = g[0] + gs * s + gc * c;
     g[1] = g[1] * f;
