@@ -1,4 +1,5 @@
 """Board.advance refuses edges it cannot take, naming the bad one, and keeps its state when it does."""
+import numpy as np
 import pytest
 
 from emulator import Edge
@@ -37,9 +38,19 @@ def test_a_refused_step_leaves_the_board_as_it_was():
     assert a.handler_cycles == b.handler_cycles > 0
 
 
+def _as_lists(b, until, times, sensors, rising):
+    return b.advance_columns(until, list(times), list(sensors), list(rising))
+
+
+def _as_arrays(b, until, times, sensors, rising):
+    return b.advance_arrays(until, np.array(times, np.int64), np.array(sensors, np.int64), np.array(rising, bool))
+
+
 @pytest.mark.parametrize("native", [False, None])
-def test_edges_as_columns_give_what_edge_objects_give(native):
-    """advance_columns (the chain's way, no Edge per edge) is advance, stream and errors alike, on either engine."""
+@pytest.mark.parametrize("columns", [_as_lists, _as_arrays], ids=["advance_columns", "advance_arrays"])
+def test_edges_as_columns_give_what_edge_objects_give(native, columns):
+    """advance_columns (lists) and advance_arrays (numpy, as the world's EdgeColumns), the chain's ways with no
+    Edge per edge, are advance, stream and errors alike, on either engine."""
     from tests.helpers.firmware import revolution_edges, to_edges
     edges = to_edges(revolution_edges(6))
     a, b = board(native=native), board(native=native)
@@ -47,42 +58,17 @@ def test_edges_as_columns_give_what_edge_objects_give(native):
     for k in range(1, 60):
         mine = [e for e in edges if (k - 1) * step <= e.time_ps < k * step]
         want = a.advance(k * step, mine)
-        got = b.advance_columns(k * step, [e.time_ps for e in mine], [e.sensor for e in mine], [e.rising for e in mine])
+        got = columns(b, k * step, [e.time_ps for e in mine], [e.sensor for e in mine], [e.rising for e in mine])
         assert got == want
         sent += len(got)
     assert sent > 10 and b.handler_cycles == a.handler_cycles > 0
     with pytest.raises(ValueError, match="edge of sensor 5: this board has 4 sensors"):
-        b.advance_columns(61 * step, [60 * step + 10], [5], [True])
-    with pytest.raises(ValueError, match=r"edge at 10 ps is outside"):
-        b.advance_columns(61 * step, [10], [0], [True])
-
-
-@pytest.mark.parametrize("native", [False, None])
-def test_edges_as_arrays_give_what_edge_objects_give(native):
-    """advance_arrays (numpy columns, as the world's EdgeColumns) is advance, stream and errors alike."""
-    import numpy as np
-    from tests.helpers.firmware import revolution_edges, to_edges
-    edges = to_edges(revolution_edges(6))
-    a, b = board(native=native), board(native=native)
-    step, sent = ps(720_000), 0
-    for k in range(1, 60):
-        mine = [e for e in edges if (k - 1) * step <= e.time_ps < k * step]
-        want = a.advance(k * step, mine)
-        got = b.advance_arrays(k * step, np.array([e.time_ps for e in mine], np.int64),
-                               np.array([e.sensor for e in mine], np.int64), np.array([e.rising for e in mine], bool))
-        assert got == want
-        sent += len(got)
-    assert sent > 10 and b.handler_cycles == a.handler_cycles > 0
-
-    def arrays(times, sensors):
-        return np.array(times, np.int64), np.array(sensors, np.int64), np.ones(len(times), bool)
-    with pytest.raises(ValueError, match="edge of sensor 5: this board has 4 sensors"):
-        b.advance_arrays(61 * step, *arrays([60 * step + 10], [5]))
+        columns(b, 61 * step, [60 * step + 10], [5], [True])
     with pytest.raises(ValueError, match="edge of sensor -1: this board has 4 sensors"):
-        b.advance_arrays(61 * step, *arrays([60 * step + 10, 60 * step + 20], [0, -1]))
+        columns(b, 61 * step, [60 * step + 10, 60 * step + 20], [0, -1], [True, True])
     with pytest.raises(ValueError, match=r"edge at 10 ps is outside"):
-        b.advance_arrays(61 * step, *arrays([10], [0]))
+        columns(b, 61 * step, [10], [0], [True])
     late, early = 60 * step + 50, 60 * step + 30
     with pytest.raises(ValueError, match=rf"edge at {early} ps .* out of order"):
-        b.advance_arrays(61 * step, *arrays([late, early], [0, 1]))
-    assert b.advance_arrays(61 * step, *arrays([], [])) == a.advance(61 * step, [])    # no edges: the chip runs on
+        columns(b, 61 * step, [late, early], [0, 1], [True, True])
+    assert columns(b, 61 * step, [], [], []) == a.advance(61 * step, [])    # no edges: the chip runs on
