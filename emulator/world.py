@@ -106,9 +106,11 @@ class CrossingTimes:
     sensor: np.ndarray
 
 
-_NO_CROSSINGS = CrossingTimes(*(np.empty(0, np.int64) for _ in range(5)))
 _CROSSING_FIELDS = ("time_ps", "object_id", "sensor", "axis", "angle_rad", "position", "lit", "station")
 _CROSSING_ROWS = ("time", "object", "sensor", "axis", "angle", "position", "lit", "station")   # their columns
+_TIME_FIELDS = tuple(f.name for f in dataclasses.fields(CrossingTimes))
+_TIME_ROWS = tuple(_CROSSING_ROWS[_CROSSING_FIELDS.index(name)] for name in _TIME_FIELDS)    # their columns
+_NO_CROSSINGS = CrossingTimes(*(np.empty(0, np.int64) for _ in _TIME_FIELDS))
 
 
 class _Object:
@@ -365,7 +367,6 @@ class World:
         if horizon_ps is not None and horizon_ps < 0:
             raise ValueError(f"horizon_ps = {horizon_ps}: allowed None or a time >= 0 ps")
         self.config, self.seed = config, seed
-        self._horizon_ps = horizon_ps
         object_ids = _check_object_ids(object_ids, len(config.objects))
         self.env = simpy.Environment()
         self.stations = self._build_stations(config, seed)
@@ -401,6 +402,11 @@ class World:
         # (a merged pulse carried over from the step before: well under a revolution).
         self._ahead_ps = 2 * GUARD_PS + self.rotor_period_ps
         self._lead_ps = int((2 * REVS_PER_CHUNK + 2) * 1e12 / config.rotor_rate_hz * 1.05)
+        # With a horizon: how many chunks the world makes before it, by their nominal timing (chunk k is
+        # made _ahead_ps before its origin, _producer_schedule); this only groups the work into batches.
+        first_ps = round(self.timeline.bs.first_sync_s * 1e12)
+        self._horizon_chunks = (None if horizon_ps is None else
+                                -(-(horizon_ps + self._ahead_ps - first_ps) // (REVS_PER_CHUNK * self.rotor_period_ps)))
         # Batches of chunks only when every station's chunks are station 0's (a free-running station's
         # producers interleave with station 0's chunk by chunk, and their crossings' hand-out order
         # with them). The rotors' crossings of a batch are added chunk by chunk, station by station,
@@ -497,12 +503,10 @@ class World:
         """`take_crossings` as columns of their times and names only, without a Crossing object each (a
         run's scoring needs no more)."""
         rows = self._crossings.pop_before(self._until)
-        columns = [] if rows is None else [dict(zip(_CROSSING_ROWS, rows))[k]
-                                           for k in ("time", "object", "station", "axis", "sensor")]
+        columns = [] if rows is None else [rows[_CROSSING_ROWS.index(k)] for k in _TIME_ROWS]
         if self._taken:     # collected as objects by `crossings`, not yet taken: they come first
             taken, self._taken = self._taken, []
-            earlier = [np.array([getattr(c, k) for c in taken], np.int64)
-                       for k in ("time_ps", "object_id", "station", "axis", "sensor")]
+            earlier = [np.array([getattr(c, k) for c in taken], np.int64) for k in _TIME_FIELDS]
             columns = [np.concatenate(pair) for pair in zip(earlier, columns)] if columns else earlier
         if not columns:
             return _NO_CROSSINGS
@@ -532,13 +536,9 @@ class World:
         horizon, every chunk the world will reach by it (by its nominal timing: this only groups the work,
         and a chunk made later comes in a batch of its own); without, chunks 0, 1-2, 3-6, ... (doubling, so
         a short run pays for little light it never reaches); at most the batch's limit either way."""
-        if self._horizon_ps is None:
+        if self._horizon_chunks is None:
             return min(self._batch_max, c + 1)
-        # chunk k is made _ahead_ps before its origin (_producer_schedule): those made before the horizon
-        chunk_ps = REVS_PER_CHUNK * self.rotor_period_ps
-        first_ps = round(self.timeline.bs.first_sync_s * 1e12)
-        reached = -(-(self._horizon_ps + self._ahead_ps - first_ps) // chunk_ps)   # chunks with origin - ahead < horizon
-        return max(1, min(self._batch_max, reached - c))
+        return max(1, min(self._batch_max, self._horizon_chunks - c))
 
     def _batch(self, st: _Station, c: int) -> ChunkBatch:
         return ChunkBatch([st.timeline.chunk(c + j) for j in range(self._batch_size(c))])

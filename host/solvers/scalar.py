@@ -656,10 +656,10 @@ def _native_normal_equations(native_module, R, p, obs, model, packed=None):
         m = _native_model(ffi, model)
     except _PACK_ERRORS:
         return None
-    out = ffi.new("double[29]")
+    out = ffi.new("double[]", lib.SOLVER_NE_SIZE)
     if lib.solver_normal_equations(pose, packed, len(obs), m, out) != lib.SOLVER_OK:
         return None
-    v = ffi.unpack(out, 29)
+    v = ffi.unpack(out, lib.SOLVER_NE_SIZE)
     return tuple(v[0:21]), tuple(v[21:27]), v[27], int(v[28])
 
 
@@ -678,13 +678,13 @@ def _native_gauss_newton(native_module, R, p, obs, model, sigma, max_iterations,
             H, g, c, k = start
             if len(H) != 21 or len(g) != 6 or type(k) is not int:
                 return None
-            first = ffi.new("double[29]", (*H, *g, c, k))
+            first = ffi.new("double[]", (*H, *g, c, k))
     except _PACK_ERRORS:
         return None
-    out = ffi.new("double[35]")
+    out = ffi.new("double[]", lib.SOLVER_GN_SIZE)
     if lib.solver_gauss_newton(pose, packed, len(obs), m, sigma, max_iterations, first, out) != lib.SOLVER_OK:
         return None
-    v = ffi.unpack(out, 35)
+    v = ffi.unpack(out, lib.SOLVER_GN_SIZE)
     if v[34]:
         R, p = tuple(v[0:9]), tuple(v[9:12])
     return R, p, v[12], tuple(v[13:34])
